@@ -1,0 +1,209 @@
+"""The ``monobino`` command line: demo, run, simulate, evaluate, rig."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+import tyro
+import yaml
+from tqdm import tqdm
+
+from monobino.errors import MonobinoError
+from monobino.pipeline import PipelineConfig
+
+Method = Literal["guided-sgm", "sgbm", "msl"]
+Preset = Literal["half", "full"]
+
+
+@dataclass(frozen=True)
+class RunArgs:
+    """Depth for one capture folder, aligned with its RGB image."""
+
+    capture: tyro.conf.Positional[Path]
+    """Capture folder (rgb.png, ir.png, reference.png, rig.yaml)."""
+    out: Path
+    """Output folder (replaced atomically: a failed run leaves an earlier result untouched)."""
+    method: Method | None = None
+    """Matcher; default the best available (guided-sgm)."""
+    projector: Literal["on", "off"] = "on"
+    """Use ir.png (on) or ir_off.png (off)."""
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    """Stage settings."""
+
+
+@dataclass(frozen=True)
+class SimulateArgs:
+    """Render random indoor scenes into capture folders (resumable: finished scenes are kept)."""
+
+    out: Path
+    """Folder that receives one capture folder per scene."""
+    scenes: int = 20
+    """Number of scenes."""
+    seed: int = 0
+    """Seed of the first scene; scene i uses seed + i."""
+    preset: Preset = "half"
+    """Rig preset: half (640×480) or full (the paper's 1280×960 prototype)."""
+    rig: Path | None = None
+    """A rig file to simulate instead of a preset."""
+    textured_fraction: float = 0.4
+    """Probability that a surface is textured rather than plain (0 = white walls only)."""
+
+
+@dataclass(frozen=True)
+class EvaluateArgs:
+    """The paper's Table 2 for every method on a folder of captures with ground truth."""
+
+    captures: tyro.conf.Positional[Path]
+    """A capture folder or a folder of capture folders."""
+    out: Path | None = None
+    """Where results.json, results.md and error maps go (default CAPTURES/evaluation)."""
+    methods: tuple[Method, ...] = ("sgbm", "msl", "guided-sgm")
+    """Rows of the table."""
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    """Stage settings."""
+
+
+@dataclass(frozen=True)
+class DemoArgs:
+    """Simulate one weak-texture scene, run every method, write all outputs and print the table."""
+
+    out: Path = Path("demo_output")
+    """Output folder."""
+    preset: Preset = "half"
+    """Rig preset."""
+    seed: int = 7
+    """Scene seed."""
+
+
+@dataclass(frozen=True)
+class RigArgs:
+    """Rig files: print a commented template, a preset, or check a file."""
+
+    template: bool = False
+    """Print a commented example rig.yaml."""
+    preset: Preset | None = None
+    """Print this preset as a rig file."""
+    check: Path | None = None
+    """Validate this rig file and summarise it."""
+
+
+def cmd_run(args: RunArgs) -> None:
+    from monobino.io.capture import read_capture
+    from monobino.io.results import write_result
+    from monobino.pipeline import METHODS, run_pipeline
+
+    capture = read_capture(args.capture)
+    method = args.method or METHODS[0]
+    res = run_pipeline(capture, method, args.pipeline, projector=args.projector)
+    write_result(args.out, capture, res.disparity, res.depth_m, res.msl_depth_m, method)
+    valid = np.isfinite(res.disparity)
+    print(f"{method}: {100 * valid.mean():.1f}% of pixels with depth, structured light {100 * res.msl.density:.1f}%; wrote {args.out}")
+
+
+def cmd_simulate(args: SimulateArgs) -> None:
+    from monobino.io.capture import write_capture
+    from monobino.rig import load_rig, preset
+    from monobino.simulate import SceneConfig, SimConfig, simulate_capture
+    from monobino.simulate.render import render_reference
+
+    if args.scenes < 1:
+        raise MonobinoError(f"--scenes: must be >= 1, got {args.scenes}")
+    if not 0 <= args.textured_fraction <= 1:
+        raise MonobinoError(f"--textured-fraction: must be in [0, 1], got {args.textured_fraction}")
+    rig = load_rig(args.rig) if args.rig else preset(args.preset)
+    cfg = SimConfig(scene=SceneConfig(textured_fraction=args.textured_fraction))
+    reference = render_reference(rig, cfg)
+    args.out.mkdir(parents=True, exist_ok=True)
+    for i in tqdm(range(args.scenes), desc="simulate", unit="scene"):
+        seed = args.seed + i
+        folder = args.out / f"scene_{seed:05d}"
+        if (folder / "rig.yaml").exists():
+            continue
+        write_capture(simulate_capture(rig, seed, cfg, reference=reference), folder)
+    print(f"{args.scenes} captures in {args.out}")
+
+
+def cmd_evaluate(args: EvaluateArgs) -> None:
+    from monobino.evaluation.evaluate import EvaluationConfig, evaluate_folder
+
+    out = args.out or (args.captures / "evaluation")
+    _, md = evaluate_folder(args.captures, out, EvaluationConfig(methods=tuple(args.methods), pipeline=args.pipeline))
+    print(md)
+    print(f"wrote {out / 'results.json'} and {out / 'results.md'}")
+
+
+def cmd_demo(args: DemoArgs) -> None:
+    from monobino.evaluation.evaluate import EvaluationConfig, evaluate_folder
+    from monobino.io.capture import read_capture, write_capture
+    from monobino.io.results import write_result
+    from monobino.pipeline import METHODS, run_pipeline
+    from monobino.rig import preset
+    from monobino.simulate import SceneConfig, SimConfig, simulate_capture
+
+    rig = preset(args.preset)
+    cfg = SimConfig(scene=SceneConfig(textured_fraction=0.0))
+    cap_dir = args.out / "capture"
+    print(f"simulating a weak-texture room (seed {args.seed}, {rig.image_size[0]}x{rig.image_size[1]}) ...")
+    write_capture(simulate_capture(rig, args.seed, cfg), cap_dir)
+    capture = read_capture(cap_dir)
+    for method in tqdm(METHODS, desc="methods", unit="method"):
+        res = run_pipeline(capture, method)
+        write_result(args.out / method, capture, res.disparity, res.depth_m, res.msl_depth_m, method)
+    _, md = evaluate_folder(cap_dir, args.out / "evaluation", EvaluationConfig(), progress=False)
+    print(md)
+    print(f"outputs in {args.out}/<method>/ (disparity.pfm, depth.png, cloud.ply, previews); table in {args.out}/evaluation/")
+
+
+def cmd_rig(args: RigArgs) -> None:
+    from monobino.rig import TEMPLATE, load_rig, preset, rig_to_dict
+
+    if args.check is not None:
+        rig = load_rig(args.check)
+        w, h = rig.image_size
+        print(f"{args.check}: ok: {w}x{h}, stereo baseline {1000 * rig.stereo_baseline_m:.2f} mm, "
+              f"projector baseline {1000 * rig.msl_baseline_m:.2f} mm "
+              f"({'left' if rig.msl_shift_sign > 0 else 'right'} of the IR camera), Z_ref {rig.reference_distance_m} m, "
+              f"{'rectified' if rig.is_rectified else 'needs rectification'}")
+    elif args.preset is not None:
+        print(yaml.safe_dump(rig_to_dict(preset(args.preset)), sort_keys=False, default_flow_style=None), end="")
+    else:
+        print(TEMPLATE, end="")
+
+
+COMMANDS = {
+    "demo": (DemoArgs, cmd_demo),
+    "run": (RunArgs, cmd_run),
+    "simulate": (SimulateArgs, cmd_simulate),
+    "evaluate": (EvaluateArgs, cmd_evaluate),
+    "rig": (RigArgs, cmd_rig),
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``monobino`` console script; returns the exit status."""
+    argv = sys.argv[1:] if argv is None else argv
+    types = tuple(Annotated[cls, tyro.conf.subcommand(name)] for name, (cls, _) in COMMANDS.items())
+    from typing import Union
+
+    args = tyro.cli(Union[types], args=argv, prog="monobino",  # type: ignore[valid-type]
+                    description="Depth from RGB + filterless IR + speckle projector (structured light fused into stereo).")
+    for cls, fn in COMMANDS.values():
+        if isinstance(args, cls):
+            try:
+                fn(args)
+            except MonobinoError as e:
+                print(f"monobino: error: {e}", file=sys.stderr)
+                return 2
+            except KeyboardInterrupt:
+                print("monobino: interrupted", file=sys.stderr)
+                return 130
+            return 0
+    return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Files: the capture format, images, PFM, depth PNG, point clouds, previews, atomic writes."""

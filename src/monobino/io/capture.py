@@ -1,0 +1,118 @@
+"""The capture folder: what ``run`` reads and the simulator writes (DESIGN.md, "The capture format")."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from monobino.errors import MonobinoError, check_same_size
+from monobino.io.atomic import atomic_output_dir
+from monobino.io.images import read_depth_png, read_image, read_pfm, write_depth_png, write_image, write_pfm
+from monobino.rig import Rig, load_rig, save_rig
+
+
+@dataclass(eq=False)
+class GroundTruth:
+    """Ground truth of a capture. Disparities in pixels (rectified pair), depths in metres; NaN = unknown."""
+
+    disparity: np.ndarray
+    """(H, W) float32, RGB view."""
+    depth_m: np.ndarray
+    """(H, W) float32, RGB camera frame."""
+    disparity_ir: np.ndarray | None = None
+    """(H, W) float32, IR view (same sign: d = x_rgb - x_ir)."""
+    depth_ir_m: np.ndarray | None = None
+    """(H, W) float32, IR camera frame."""
+    occluded: np.ndarray | None = None
+    """(H, W) bool, RGB pixels whose surface point the IR camera does not see."""
+    occluded_ir: np.ndarray | None = None
+    """(H, W) bool, IR pixels whose surface point the RGB camera does not see."""
+
+
+@dataclass(eq=False)
+class Capture:
+    """One frame of the device.
+
+    Images are float32 in [0, 1]: ``rgb`` (H, W, 3), ``ir``, ``ir_off`` and ``reference`` (H, W).
+    """
+
+    rgb: np.ndarray
+    ir: np.ndarray
+    reference: np.ndarray
+    rig: Rig
+    ir_off: np.ndarray | None = None
+    gt: GroundTruth | None = None
+    name: str = ""
+
+
+def _optional_mask(path: Path) -> np.ndarray | None:
+    return read_image(path) > 0.5 if path.exists() else None
+
+
+def read_capture(folder: str | Path) -> Capture:
+    """Read a capture folder.
+
+    Raises:
+        MonobinoError: the folder or a required file is missing, an image is unreadable, or the
+            images do not all have the rig's size.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise MonobinoError(f"{folder}: capture folder does not exist")
+    rig = load_rig(folder / "rig.yaml")
+    rgb = read_image(folder / "rgb.png")
+    if rgb.ndim == 2:
+        rgb = np.repeat(rgb[..., None], 3, axis=2)
+    ir = read_image(folder / "ir.png", grey=True)
+    reference = read_image(folder / "reference.png", grey=True)
+    ir_off = read_image(folder / "ir_off.png", grey=True) if (folder / "ir_off.png").exists() else None
+    w, h = rig.image_size
+    expected = (h, w)
+    for name, img in (("rgb.png", rgb), ("ir.png", ir), ("reference.png", reference), ("ir_off.png", ir_off)):
+        if img is not None and img.shape[:2] != expected:
+            raise MonobinoError(
+                f"{folder / name}: size {img.shape[1]}x{img.shape[0]} differs from rig.yaml image_size {w}x{h}"
+            )
+    gt = None
+    gt_dir = folder / "gt"
+    if (gt_dir / "disparity.pfm").exists() or (gt_dir / "depth.png").exists():
+        disp = read_pfm(gt_dir / "disparity.pfm") if (gt_dir / "disparity.pfm").exists() else None
+        depth = read_depth_png(gt_dir / "depth.png") if (gt_dir / "depth.png").exists() else None
+        if disp is None:
+            disp = np.full(expected, np.nan, np.float32)
+        if depth is None:
+            depth = np.full(expected, np.nan, np.float32)
+        for name, m in (("gt/disparity.pfm", disp), ("gt/depth.png", depth)):
+            check_same_size(expected, m.shape, "rig.yaml image_size", str(folder / name))
+        disp = np.where(np.isfinite(disp) & (disp > 0), disp, np.nan).astype(np.float32)
+        disp_ir = read_pfm(gt_dir / "disparity_ir.pfm") if (gt_dir / "disparity_ir.pfm").exists() else None
+        depth_ir = read_depth_png(gt_dir / "depth_ir.png") if (gt_dir / "depth_ir.png").exists() else None
+        gt = GroundTruth(disp, depth, disp_ir, depth_ir, _optional_mask(gt_dir / "occlusion.png"),
+                         _optional_mask(gt_dir / "occlusion_ir.png"))
+    return Capture(rgb, ir, reference, rig, ir_off, gt, name=folder.name)
+
+
+def write_capture(capture: Capture, folder: str | Path) -> None:
+    """Write ``capture`` as a capture folder (8-bit images, PFM and mm-PNG ground truth), atomically."""
+    with atomic_output_dir(Path(folder)) as stage:
+        write_image(stage / "rgb.png", capture.rgb)
+        write_image(stage / "ir.png", capture.ir)
+        write_image(stage / "reference.png", capture.reference)
+        if capture.ir_off is not None:
+            write_image(stage / "ir_off.png", capture.ir_off)
+        save_rig(capture.rig, stage / "rig.yaml")
+        gt = capture.gt
+        if gt is not None:
+            (stage / "gt").mkdir()
+            write_pfm(stage / "gt" / "disparity.pfm", np.where(np.isfinite(gt.disparity), gt.disparity, np.inf))
+            write_depth_png(stage / "gt" / "depth.png", gt.depth_m)
+            if gt.disparity_ir is not None:
+                write_pfm(stage / "gt" / "disparity_ir.pfm", np.where(np.isfinite(gt.disparity_ir), gt.disparity_ir, np.inf))
+            if gt.depth_ir_m is not None:
+                write_depth_png(stage / "gt" / "depth_ir.png", gt.depth_ir_m)
+            if gt.occluded is not None:
+                write_image(stage / "gt" / "occlusion.png", gt.occluded.astype(np.float32))
+            if gt.occluded_ir is not None:
+                write_image(stage / "gt" / "occlusion_ir.png", gt.occluded_ir.astype(np.float32))

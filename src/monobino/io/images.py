@@ -1,0 +1,133 @@
+"""Reading and writing images: 8/16-bit PNG, PFM, depth PNG in millimetres."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from monobino.errors import MonobinoError
+from monobino.io.atomic import atomic_write_bytes
+
+
+def read_image(path: str | Path, grey: bool = False) -> np.ndarray:
+    """Read an 8- or 16-bit image as float32 in [0, 1].
+
+    Args:
+        path: the file.
+        grey: convert colour to grey (OpenCV's BT.601 weights).
+
+    Returns:
+        (H, W) float32 if ``grey`` or the file is grey, else (H, W, 3) float32 RGB.
+
+    Raises:
+        MonobinoError: the file is missing, unreadable or truncated.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise MonobinoError(f"{path}: file not found")
+    data = np.fromfile(path, dtype=np.uint8)
+    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    if img is None:
+        raise MonobinoError(f"{path}: unreadable or truncated image")
+    if img.dtype == np.uint8:
+        out = img.astype(np.float32) / 255.0
+    elif img.dtype == np.uint16:
+        out = img.astype(np.float32) / 65535.0
+    else:
+        raise MonobinoError(f"{path}: unsupported pixel type {img.dtype} (expected 8- or 16-bit)")
+    if out.ndim == 3:
+        out = out[..., :3][..., ::-1]
+        if grey:
+            out = rgb_to_grey(out)
+        else:
+            out = np.ascontiguousarray(out)
+    return out
+
+
+def rgb_to_grey(rgb: np.ndarray) -> np.ndarray:
+    """(H, W, 3) RGB → (H, W) grey, same dtype and range (BT.601)."""
+    if rgb.ndim == 2:
+        return rgb
+    return (rgb[..., 0] * 0.299 + rgb[..., 1] * 0.587 + rgb[..., 2] * 0.114).astype(rgb.dtype)
+
+
+def _encode_png(img: np.ndarray, path: Path) -> bytes:
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise OSError(f"{path}: PNG encoding failed")
+    return buf.tobytes()
+
+
+def write_image(path: str | Path, img: np.ndarray, bits: int = 8) -> None:
+    """Write a float image in [0, 1] ((H, W) or (H, W, 3) RGB) as an 8- or 16-bit PNG, atomically."""
+    path = Path(path)
+    scale, dtype = (255.0, np.uint8) if bits == 8 else (65535.0, np.uint16)
+    q = np.clip(np.rint(np.nan_to_num(img) * scale), 0, scale).astype(dtype)
+    if q.ndim == 3:
+        q = q[..., ::-1]
+    atomic_write_bytes(path, _encode_png(q, path))
+
+
+def write_depth_png(path: str | Path, depth_m: np.ndarray) -> None:
+    """Write depth as uint16 millimetres, 0 = no depth (RealSense / Kinect / Open3D convention).
+
+    Args:
+        depth_m: (H, W) float, metres; NaN, inf or <= 0 = no depth. Depths beyond 65.535 m become 0.
+    """
+    path = Path(path)
+    mm = np.where(np.isfinite(depth_m) & (depth_m > 0), np.rint(depth_m * 1000.0), 0.0)
+    mm[mm > 65535] = 0
+    atomic_write_bytes(path, _encode_png(mm.astype(np.uint16), path))
+
+
+def read_depth_png(path: str | Path) -> np.ndarray:
+    """Read a uint16-millimetre depth PNG → (H, W) float32 metres, NaN where 0."""
+    path = Path(path)
+    if not path.is_file():
+        raise MonobinoError(f"{path}: file not found")
+    img = cv2.imdecode(np.fromfile(path, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise MonobinoError(f"{path}: unreadable or truncated image")
+    if img.dtype != np.uint16 or img.ndim != 2:
+        raise MonobinoError(f"{path}: a depth PNG must be single-channel 16-bit (got {img.dtype}, {img.shape})")
+    d = img.astype(np.float32) / 1000.0
+    d[img == 0] = np.nan
+    return d
+
+
+def write_pfm(path: str | Path, data: np.ndarray) -> None:
+    """Write a (H, W) float map as little-endian PFM (rows stored bottom to top), atomically."""
+    path = Path(path)
+    a = np.asarray(data, dtype="<f4")
+    if a.ndim != 2:
+        raise ValueError(f"{path}: write_pfm takes (H, W), got {a.shape}")
+    header = f"Pf\n{a.shape[1]} {a.shape[0]}\n-1.0\n".encode()
+    atomic_write_bytes(path, header + np.ascontiguousarray(a[::-1]).tobytes())
+
+
+def read_pfm(path: str | Path) -> np.ndarray:
+    """Read a PFM file ('Pf' grey or 'PF' colour, first channel kept) → (H, W) float32, top row first.
+
+    Raises:
+        MonobinoError: missing file, wrong header, or truncated data.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise MonobinoError(f"{path}: file not found")
+    raw = path.read_bytes()
+    m = re.match(rb"(P[Ff])\s+(\d+)\s+(\d+)\s+([-+0-9.eE]+)\s", raw)
+    if not m:
+        raise MonobinoError(f"{path}: not a PFM file (bad header)")
+    channels = 3 if m.group(1) == b"PF" else 1
+    w, h = int(m.group(2)), int(m.group(3))
+    scale = float(m.group(4))
+    dtype = "<f4" if scale < 0 else ">f4"
+    body = raw[m.end():]
+    n = w * h * channels
+    if len(body) < 4 * n:
+        raise MonobinoError(f"{path}: truncated PFM ({len(body)} bytes of data, expected {4 * n})")
+    a = np.frombuffer(body[: 4 * n], dtype=dtype).reshape(h, w, channels)[..., 0]
+    return np.ascontiguousarray(a[::-1]).astype(np.float32)

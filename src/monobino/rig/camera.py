@@ -1,0 +1,86 @@
+"""Pinhole camera with OpenCV distortion."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PinholeCamera:
+    """A pinhole camera, OpenCV conventions.
+
+    Convention: pixel ``(u, v) = (column, row)``, ``(0, 0)`` is the centre of the top-left pixel;
+    camera frame x right, y down, z forward, metres.
+    """
+
+    width: int
+    """Image width in pixels."""
+    height: int
+    """Image height in pixels."""
+    fx: float
+    """Focal length along u, pixels."""
+    fy: float
+    """Focal length along v, pixels."""
+    cx: float
+    """Principal point u, pixels."""
+    cy: float
+    """Principal point v, pixels."""
+    dist: tuple[float, ...] = field(default=(0.0, 0.0, 0.0, 0.0, 0.0))
+    """OpenCV distortion coefficients k1 k2 p1 p2 k3."""
+
+    @property
+    def K(self) -> np.ndarray:
+        """(3, 3) float64 intrinsic matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def D(self) -> np.ndarray:
+        """(5,) float64 distortion coefficients."""
+        return np.asarray(self.dist, dtype=np.float64)
+
+    @property
+    def has_distortion(self) -> bool:
+        return bool(np.any(self.D != 0.0))
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height), as OpenCV wants it."""
+        return (self.width, self.height)
+
+    def scaled(self, s: float) -> PinholeCamera:
+        """The same camera with its image resized by ``s`` (pixel centres kept consistent)."""
+        return replace(
+            self,
+            width=int(round(self.width * s)),
+            height=int(round(self.height * s)),
+            fx=self.fx * s,
+            fy=self.fy * s,
+            cx=(self.cx + 0.5) * s - 0.5,
+            cy=(self.cy + 0.5) * s - 0.5,
+        )
+
+    def pixel_rays(self) -> np.ndarray:
+        """Rays through every pixel centre, ignoring distortion.
+
+        Returns:
+            (H, W, 3) float64 directions with z = 1, camera frame.
+        """
+        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
+        return np.stack([(u - self.cx) / self.fx, (v - self.cy) / self.fy, np.ones_like(u)], axis=-1)
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Project camera-frame points, ignoring distortion.
+
+        Args:
+            points: (..., 3) metres, this camera's frame.
+
+        Returns:
+            u, v: (...) pixels; z: (...) metres (z-depth).
+        """
+        z = points[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = self.fx * points[..., 0] / z + self.cx
+            v = self.fy * points[..., 1] / z + self.cy
+        return u, v, z

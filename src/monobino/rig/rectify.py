@@ -1,0 +1,109 @@
+"""Rectification of the RGB–IR pair, and mapping results back to the original RGB pixels."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from monobino.rig.rig import Rig
+
+
+@dataclass(frozen=True, eq=False)
+class Rectification:
+    """How the RGB (left) and IR (right) images map to a rectified pair.
+
+    ``focal_px`` and ``baseline_m`` are the ``f`` and ``B`` of eq. 2 in the rectified pair.
+    ``R_rect_from_rgb`` / ``R_rect_from_ir`` rotate camera-frame points into the rectified left /
+    right frames.
+    When ``identity`` is true the rig is already rectified and no image is resampled.
+    """
+
+    identity: bool
+    size: tuple[int, int]
+    focal_px: float
+    cx: float
+    cy: float
+    baseline_m: float
+    R_rect_from_rgb: np.ndarray
+    R_rect_from_ir: np.ndarray
+    rgb_maps: tuple[np.ndarray, np.ndarray] | None
+    ir_maps: tuple[np.ndarray, np.ndarray] | None
+    back_maps: tuple[np.ndarray, np.ndarray] | None
+
+    @property
+    def K(self) -> np.ndarray:
+        """(3, 3) intrinsics shared by both rectified views."""
+        return np.array([[self.focal_px, 0, self.cx], [0, self.focal_px, self.cy], [0, 0, 1.0]])
+
+    def rectify_rgb(self, img: np.ndarray) -> np.ndarray:
+        """RGB image, original pixels → rectified left image (bilinear)."""
+        if self.identity:
+            return img
+        return cv2.remap(img, *self.rgb_maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+
+    def rectify_ir(self, img: np.ndarray) -> np.ndarray:
+        """IR image, original pixels → rectified right image (bilinear)."""
+        if self.identity:
+            return img
+        return cv2.remap(img, *self.ir_maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+
+    def to_original_rgb(self, rect_map: np.ndarray) -> np.ndarray:
+        """A map in the rectified left grid → the original RGB pixel grid (nearest, NaN outside).
+
+        Args:
+            rect_map: (H, W) float32 in the rectified left view (e.g. disparity, pixels).
+
+        Returns:
+            (H, W) float32 in the original RGB image.
+        """
+        if self.identity:
+            return rect_map
+        return cv2.remap(
+            rect_map.astype(np.float32), *self.back_maps, cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"),
+        )
+
+    def depth_to_original_rgb(self, depth_rect_m: np.ndarray) -> np.ndarray:
+        """z-depth in the rectified left frame → z-depth in the original RGB frame and pixel grid.
+
+        Args:
+            depth_rect_m: (H, W) float32, metres, rectified left view; NaN = none.
+
+        Returns:
+            (H, W) float32, metres, original RGB camera; NaN = none.
+        """
+        if self.identity:
+            return depth_rect_m
+        z_rect = self.to_original_rgb(depth_rect_m)
+        ur, vr = self.back_maps
+        ray = np.stack([(ur - self.cx) / self.focal_px, (vr - self.cy) / self.focal_px, np.ones_like(ur)], -1)
+        # The rectified and original left cameras share their centre: only the z axis turns.
+        return (z_rect * (ray @ self.R_rect_from_rgb[:, 2])).astype(np.float32)
+
+
+def rectification(rig: Rig) -> Rectification:
+    """Rectification of ``rig``'s RGB–IR pair (OpenCV ``stereoRectify``, zero-disparity principal points).
+
+    For a rig that is already rectified (:attr:`Rig.is_rectified`) the result is the identity and
+    keeps the rig's own focal length and baseline exactly.
+    """
+    w, h = rig.image_size
+    if rig.is_rectified:
+        return Rectification(
+            True, (w, h), rig.rgb.fx, rig.rgb.cx, rig.rgb.cy, rig.stereo_baseline_m, np.eye(3), np.eye(3), None, None, None
+        )
+    T = rig.T_ir_from_rgb
+    R1, R2, P1, P2, _, _, _ = cv2.stereoRectify(
+        rig.rgb.K, rig.rgb.D, rig.ir.K, rig.ir.D, (w, h), T[:3, :3], T[:3, 3],
+        flags=cv2.CALIB_ZERO_DISPARITY, alpha=0,
+    )
+    rgb_maps = cv2.initUndistortRectifyMap(rig.rgb.K, rig.rgb.D, R1, P1, (w, h), cv2.CV_32FC1)
+    ir_maps = cv2.initUndistortRectifyMap(rig.ir.K, rig.ir.D, R2, P2, (w, h), cv2.CV_32FC1)
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    pts = np.stack([u.ravel(), v.ravel()], axis=-1)[:, None, :]
+    rect = cv2.undistortPoints(pts, rig.rgb.K, rig.rgb.D, R=R1, P=P1).reshape(h, w, 2)
+    back = (rect[..., 0].astype(np.float32), rect[..., 1].astype(np.float32))
+    baseline = abs(P2[0, 3] / P2[0, 0])
+    return Rectification(False, (w, h), float(P1[0, 0]), float(P1[0, 2]), float(P1[1, 2]), float(baseline), R1, R2, rgb_maps, ir_maps, back)

@@ -1,0 +1,186 @@
+"""The rig file (YAML, metres): load with validation, save, and a commented template."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from monobino.errors import MonobinoError
+from monobino.rig.camera import PinholeCamera
+from monobino.rig.rig import Projector, Rig
+
+TEMPLATE = """\
+# monobino rig file. Lengths in metres, pixels for intrinsics.
+# Left = RGB = reference view; the IR camera (no IR filter) is the right view.
+image_size: [1280, 960]            # width, height of both cameras
+# Intrinsics: focal lengths and principal point in pixels; dist = OpenCV k1 k2 p1 p2 k3.
+rgb: {fx: 1066.7, fy: 1066.7, cx: 639.5, cy: 479.5, dist: [0, 0, 0, 0, 0]}
+ir:  {fx: 1066.7, fy: 1066.7, cx: 639.5, cy: 479.5, dist: [0, 0, 0, 0, 0]}
+# Maps RGB-frame points into the IR frame: here the IR camera sits 94.14 mm right of the RGB camera.
+T_ir_from_rgb: [[1,0,0,-0.09414],[0,1,0,0],[0,0,1,0],[0,0,0,1]]
+# Maps IR-frame points into the projector frame: here the projector sits 63 mm left of the IR
+# camera (between the two cameras). The sign of the structured-light disparity follows from it.
+T_projector_from_ir: [[1,0,0,0.063],[0,1,0,0],[0,0,1,0],[0,0,0,1]]
+# Distance of the flat wall on which reference.png was captured (the paper: 0.80 m).
+reference_distance_m: 0.80
+# Optional: the virtual projector the simulator renders (a real device needs none of this).
+# projector: {n_dots: 11000, tiles: [3, 3], centre_gain: 1.6, field_scale: 1.15, dot_sigma_px: 1.0, power: 1.0}
+"""
+
+
+def _where(source: str, field_name: str) -> str:
+    return f"{source}: field '{field_name}'"
+
+
+def _number(value: Any, where: str, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise MonobinoError(f"{where}: expected a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise MonobinoError(f"{where}: is {v} (must be finite)")
+    if positive and v <= 0:
+        raise MonobinoError(f"{where}: must be positive, got {v}")
+    return v
+
+
+def _camera(d: Any, size: tuple[int, int], source: str, name: str) -> PinholeCamera:
+    if not isinstance(d, dict):
+        raise MonobinoError(f"{_where(source, name)}: expected a mapping with fx, fy, cx, cy, dist")
+    vals = {}
+    for key in ("fx", "fy", "cx", "cy"):
+        if key not in d:
+            raise MonobinoError(f"{_where(source, name + '.' + key)}: missing")
+        vals[key] = _number(d[key], _where(source, name + "." + key), positive=key in ("fx", "fy"))
+    dist = d.get("dist", [0, 0, 0, 0, 0])
+    if not isinstance(dist, (list, tuple)) or len(dist) not in (4, 5, 8):
+        raise MonobinoError(f"{_where(source, name + '.dist')}: expected 4, 5 or 8 numbers, got {dist!r}")
+    dist = [_number(x, _where(source, f"{name}.dist[{i}]")) for i, x in enumerate(dist)]
+    dist = (dist + [0.0] * 5)[: max(5, len(dist))]
+    return PinholeCamera(size[0], size[1], vals["fx"], vals["fy"], vals["cx"], vals["cy"], tuple(dist))
+
+
+def _transform(value: Any, where: str) -> np.ndarray:
+    try:
+        T = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise MonobinoError(f"{where}: expected a 4x4 matrix of numbers") from None
+    if T.shape == (3, 4):
+        T = np.vstack([T, [0, 0, 0, 1]])
+    if T.shape != (4, 4):
+        raise MonobinoError(f"{where}: expected a 4x4 matrix, got shape {T.shape}")
+    if not np.all(np.isfinite(T)):
+        raise MonobinoError(f"{where}: contains NaN or inf")
+    if not np.allclose(T[3], [0, 0, 0, 1]):
+        raise MonobinoError(f"{where}: last row must be [0, 0, 0, 1]")
+    R = T[:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-4) or np.linalg.det(R) < 0:
+        raise MonobinoError(f"{where}: the 3x3 block is not a rotation")
+    return T
+
+
+def rig_from_dict(d: Any, source: str = "rig") -> Rig:
+    """Build and validate a :class:`Rig` from the parsed rig file.
+
+    Raises:
+        MonobinoError: naming ``source`` and the missing or invalid field.
+    """
+    if not isinstance(d, dict):
+        raise MonobinoError(f"{source}: expected a YAML mapping at the top level")
+    for key in ("image_size", "rgb", "ir", "T_ir_from_rgb", "T_projector_from_ir", "reference_distance_m"):
+        if key not in d:
+            raise MonobinoError(f"{_where(source, key)}: missing")
+    size = d["image_size"]
+    if (
+        not isinstance(size, (list, tuple))
+        or len(size) != 2
+        or not all(isinstance(s, int) and not isinstance(s, bool) and s > 0 for s in size)
+    ):
+        raise MonobinoError(f"{_where(source, 'image_size')}: expected [width, height] positive integers, got {size!r}")
+    size = (int(size[0]), int(size[1]))
+    rgb = _camera(d["rgb"], size, source, "rgb")
+    ir = _camera(d["ir"], size, source, "ir")
+    T_ir_from_rgb = _transform(d["T_ir_from_rgb"], _where(source, "T_ir_from_rgb"))
+    T_projector_from_ir = _transform(d["T_projector_from_ir"], _where(source, "T_projector_from_ir"))
+    z_ref = _number(d["reference_distance_m"], _where(source, "reference_distance_m"), positive=True)
+    if np.linalg.norm(T_ir_from_rgb[:3, 3]) < 1e-4:
+        raise MonobinoError(f"{_where(source, 'T_ir_from_rgb')}: the stereo baseline is zero")
+    projector = Projector()
+    if "projector" in d and d["projector"] is not None:
+        p = d["projector"]
+        if not isinstance(p, dict):
+            raise MonobinoError(f"{_where(source, 'projector')}: expected a mapping")
+        known = {f.name for f in fields(Projector)}
+        kwargs = {}
+        for key, value in p.items():
+            if key not in known:
+                raise MonobinoError(f"{_where(source, 'projector.' + str(key))}: unknown (known: {sorted(known)})")
+            if key == "tiles":
+                if not (isinstance(value, (list, tuple)) and len(value) == 2 and all(isinstance(v, int) and v > 0 for v in value)):
+                    raise MonobinoError(f"{_where(source, 'projector.tiles')}: expected [columns, rows]")
+                kwargs[key] = (int(value[0]), int(value[1]))
+            elif key == "n_dots":
+                kwargs[key] = int(_number(value, _where(source, "projector.n_dots"), positive=True))
+            else:
+                kwargs[key] = _number(value, _where(source, "projector." + key), positive=True)
+        projector = Projector(**kwargs)
+    rig = Rig(rgb, ir, T_ir_from_rgb, T_projector_from_ir, z_ref, projector)
+    c = rig.projector_centre_in_ir
+    if abs(c[0]) < 1e-4 or np.hypot(c[1], c[2]) > 0.05 * abs(c[0]):
+        raise MonobinoError(
+            f"{_where(source, 'T_projector_from_ir')}: the projector must be offset along the IR camera's x axis "
+            f"(offset {c.round(4).tolist()} m)"
+        )
+    return rig
+
+
+def rig_to_dict(rig: Rig) -> dict:
+    """The rig file's mapping for ``rig`` (inverse of :func:`rig_from_dict`)."""
+
+    def cam(c: PinholeCamera) -> dict:
+        return {"fx": c.fx, "fy": c.fy, "cx": c.cx, "cy": c.cy, "dist": [float(x) for x in c.dist]}
+
+    proj = asdict(rig.projector)
+    proj["tiles"] = list(proj["tiles"])
+    return {
+        "image_size": [rig.rgb.width, rig.rgb.height],
+        "rgb": cam(rig.rgb),
+        "ir": cam(rig.ir),
+        "T_ir_from_rgb": rig.T_ir_from_rgb.tolist(),
+        "T_projector_from_ir": rig.T_projector_from_ir.tolist(),
+        "reference_distance_m": float(rig.reference_distance_m),
+        "projector": proj,
+    }
+
+
+def load_rig(path: str | Path) -> Rig:
+    """Read and validate a rig file.
+
+    Raises:
+        MonobinoError: the file is missing, not YAML, or a field is missing or invalid.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise MonobinoError(f"{path}: rig file not found") from None
+    except OSError as e:
+        raise MonobinoError(f"{path}: cannot read rig file ({e.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        at = f" at line {mark.line + 1}" if mark is not None else ""
+        raise MonobinoError(f"{path}: malformed YAML{at}") from None
+    return rig_from_dict(data, source=str(path))
+
+
+def save_rig(rig: Rig, path: str | Path) -> None:
+    """Write ``rig`` as a rig file (atomically)."""
+    from monobino.io.atomic import atomic_write_text
+
+    atomic_write_text(Path(path), yaml.safe_dump(rig_to_dict(rig), sort_keys=False, default_flow_style=None))

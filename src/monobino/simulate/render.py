@@ -1,0 +1,202 @@
+"""Rendering a scene through a rig: RGB, IR with and without speckles, the reference image, ground truth."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numba as nb
+import numpy as np
+
+from monobino.errors import MonobinoError
+from monobino.io.capture import Capture, GroundTruth
+from monobino.rig import Rig, rectification
+from monobino.rig.rig import transform_points
+from monobino.simulate.pattern import DotPattern, make_pattern
+from monobino.simulate.scene import Material, Rect, Scene, SceneConfig, random_scene
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Photometry and noise of the virtual cameras. Image values are in [0, 1] before 8-bit quantisation."""
+
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    """How random rooms are drawn."""
+    ir_ambient: float = 0.35
+    """Ambient (room light) level seen by the filterless IR camera, relative to the RGB camera."""
+    ir_gamma: float = 0.9
+    """Response curve of the IR camera (the RGB camera is linear): photometric asymmetry."""
+    reference_ambient: float = 0.03
+    """Ambient level when the reference wall was captured (a dark room)."""
+    blur_sigma_px: float = 0.5
+    """Optical blur (Gaussian sigma) at 1280 px width; scales with resolution."""
+    shot_noise: float = 0.0008
+    """Shot-noise variance per unit signal."""
+    read_noise: float = 0.004
+    """Read-noise standard deviation."""
+    pattern_seed: int = 1234
+    """Seed of the projector's dot pattern (a device constant, the same for every scene)."""
+
+
+@nb.njit(cache=True)
+def _splat(img, u, v, amp, sigma):
+    h, w = img.shape
+    rad = int(np.ceil(3 * sigma))
+    inv = 1.0 / (2 * sigma * sigma)
+    for i in range(len(u)):
+        cu, cv_ = u[i], v[i]
+        iu, iv = int(np.rint(cu)), int(np.rint(cv_))
+        for y in range(max(0, iv - rad), min(h, iv + rad + 1)):
+            dy = y - cv_
+            for x in range(max(0, iu - rad), min(w, iu + rad + 1)):
+                dx = x - cu
+                img[y, x] += amp[i] * np.exp(-(dx * dx + dy * dy) * inv)
+
+
+def _scale(rig: Rig) -> float:
+    return rig.ir.width / 1280.0
+
+
+def _shade(scene: Scene, p: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    to_light = scene.light_position - p
+    dist = np.linalg.norm(to_light, axis=1)
+    cos = np.clip(np.einsum("ij,ij->i", normal, to_light) / np.maximum(dist, 1e-9), 0, 1)
+    return scene.ambient + (1 - scene.ambient) * cos * np.clip((1.6 / np.maximum(dist, 1e-3)) ** 2, 0, 1.3)
+
+
+def _cast(scene: Scene, rig: Rig, view: str):
+    """Cast one ray per pixel of ``view`` ('rgb' or 'ir'). Returns z-depth in that camera, hit points
+    (RGB frame), normals and albedos, each (H*W, ...)."""
+    cam = rig.rgb if view == "rgb" else rig.ir
+    rays = cam.pixel_rays().reshape(-1, 3)
+    if view == "rgb":
+        origin, dirs = np.zeros(3), rays
+    else:
+        T = rig.T_rgb_from_ir
+        origin, dirs = T[:3, 3], rays @ T[:3, :3].T
+    t, normal, rgb, ir = scene.intersect(origin, dirs)
+    p = origin + np.where(np.isfinite(t), t, 0)[:, None] * dirs
+    return t, p, normal, rgb, ir
+
+
+def _render_dots(scene: Scene, rig: Rig, pattern: DotPattern, depth_ir: np.ndarray) -> np.ndarray:
+    """The projector's dots as the IR camera sees them: first surface hit from the projector (so
+    projector shadows fall out), irradiance ∝ cos(incidence) / distance², occluded dots removed."""
+    T_rgb_from_proj = rig.T_rgb_from_ir @ rig.T_ir_from_projector
+    d_proj = np.column_stack([pattern.xy, np.ones(len(pattern.xy))])
+    dirs = d_proj @ T_rgb_from_proj[:3, :3].T
+    origin = T_rgb_from_proj[:3, 3]
+    t, normal, _, albedo_ir = scene.intersect(origin, dirs)
+    hit = np.isfinite(t)
+    dn = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+    p = origin + np.where(hit, t, 0)[:, None] * dirs
+    dist = np.linalg.norm(p - origin, axis=1)
+    cos = np.abs(np.einsum("ij,ij->i", normal, dn))
+    amp = rig.projector.power * albedo_ir * cos * (rig.reference_distance_m / np.maximum(dist, 1e-3)) ** 2 * pattern.gain
+    p_ir = transform_points(rig.T_ir_from_rgb, p)
+    u, v, z = rig.ir.project(p_ir)
+    h, w = depth_ir.shape
+    iu, iv = np.rint(np.nan_to_num(u, nan=-1)).astype(int), np.rint(np.nan_to_num(v, nan=-1)).astype(int)
+    inside = hit & (z > 0) & (iu >= 0) & (iu < w) & (iv >= 0) & (iv < h)
+    seen = np.zeros_like(inside)
+    zi = depth_ir[iv[inside], iu[inside]]
+    seen[inside] = z[inside] <= zi * 1.01 + 0.002
+    img = np.zeros((h, w), np.float64)
+    _splat(img, u[seen], v[seen], amp[seen], rig.projector.dot_sigma_px * _scale(rig))
+    return img
+
+
+def _camera_noise(img: np.ndarray, cfg: SimConfig, rng: np.random.Generator, rig: Rig, noise_scale: float = 1.0) -> np.ndarray:
+    """Optical blur, shot and read noise, 8-bit quantisation → float32 in [0, 1]."""
+    s = cfg.blur_sigma_px * _scale(rig)
+    if s > 0.05:
+        img = cv2.GaussianBlur(img, (0, 0), s)
+    var = cfg.shot_noise * np.clip(img, 0, None) + cfg.read_noise**2
+    img = img + rng.standard_normal(img.shape) * np.sqrt(var) * noise_scale
+    return (np.clip(np.rint(img * 255), 0, 255) / 255).astype(np.float32)
+
+
+def render_reference(rig: Rig, cfg: SimConfig = SimConfig(), pattern: DotPattern | None = None) -> np.ndarray:
+    """The reference image: the pattern on a white wall at ``Z_ref``, perpendicular to the IR axis.
+
+    Returns:
+        (H, W) float32 in [0, 1], IR camera.
+    """
+    pattern = make_pattern(rig, cfg.pattern_seed) if pattern is None else pattern
+    T = rig.T_rgb_from_ir
+    wall = Rect(transform_points(T, np.array([0, 0, rig.reference_distance_m])), T[:3, 0], T[:3, 1], 100.0, 100.0,
+                Material("plain", np.ones(3), 1.0, phases=np.zeros(1)))
+    scene = Scene([wall], ambient=1.0)
+    t_ir, *_ = _cast(scene, rig, "ir")
+    depth_ir = t_ir.reshape(rig.ir.height, rig.ir.width)
+    img = cfg.reference_ambient + _render_dots(scene, rig, pattern, depth_ir)
+    # A reference image is averaged over many frames when a device is calibrated: less noise.
+    return _camera_noise(img, cfg, np.random.default_rng(cfg.pattern_seed), rig, noise_scale=0.25)
+
+
+def _disparity(z: np.ndarray, points_cam: np.ndarray, R_rect: np.ndarray, f: float, b: float) -> np.ndarray:
+    z_rect = points_cam @ R_rect[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = f * b / z_rect
+    return np.where(np.isfinite(z) & (z_rect > 0), d, np.nan).astype(np.float32)
+
+
+def _occluded(points_rgb: np.ndarray, rig: Rig, target: str, depth_target: np.ndarray) -> np.ndarray:
+    """Points (RGB frame) that the ``target`` camera does not see (hidden or outside its image)."""
+    if target == "ir":
+        pts, cam = transform_points(rig.T_ir_from_rgb, points_rgb), rig.ir
+    else:
+        pts, cam = points_rgb, rig.rgb
+    u, v, z = cam.project(pts)
+    h, w = depth_target.shape
+    iu = np.rint(np.nan_to_num(u, nan=-1, posinf=-1, neginf=-1)).astype(int)
+    iv = np.rint(np.nan_to_num(v, nan=-1, posinf=-1, neginf=-1)).astype(int)
+    inside = (z > 0) & (iu >= 0) & (iu < w) & (iv >= 0) & (iv < h)
+    occ = np.ones(len(pts), bool)
+    zt = depth_target[iv[inside], iu[inside]]
+    occ[inside] = z[inside] > zt * 1.01 + 0.003
+    return occ
+
+
+def simulate_capture(rig: Rig, seed: int, cfg: SimConfig = SimConfig(), scene: Scene | None = None,
+                     reference: np.ndarray | None = None) -> Capture:
+    """Render one capture (RGB, IR on/off, reference, ground truth) of a random room or of ``scene``.
+
+    Args:
+        rig: the device; lens distortion is not simulated.
+        seed: scene and noise seed.
+        scene: render this scene instead of a random one.
+        reference: a reference image already rendered for this rig (saves time over many scenes).
+    """
+    if rig.rgb.has_distortion or rig.ir.has_distortion:
+        raise MonobinoError("simulate: rigs with lens distortion are not supported by the simulator")
+    rng = np.random.default_rng(seed + 1_000_003)
+    scene = random_scene(seed, cfg.scene) if scene is None else scene
+    pattern = make_pattern(rig, cfg.pattern_seed)
+    h, w = rig.rgb.height, rig.rgb.width
+
+    t_rgb, p_rgb, n_rgb, alb_rgb, _ = _cast(scene, rig, "rgb")
+    t_ir, p_ir_world, n_ir, _, alb_ir = _cast(scene, rig, "ir")
+    depth_rgb = np.where(np.isfinite(t_rgb), t_rgb, np.nan).reshape(h, w)
+    depth_ir = np.where(np.isfinite(t_ir), t_ir, np.nan).reshape(h, w)
+
+    rgb_lin = alb_rgb * _shade(scene, p_rgb, n_rgb)[:, None]
+    rgb = np.stack([_camera_noise(rgb_lin[:, c].reshape(h, w), cfg, rng, rig) for c in range(3)], -1)
+    ambient_ir = (alb_ir * _shade(scene, p_ir_world, n_ir) * cfg.ir_ambient).reshape(h, w)
+    dots = _render_dots(scene, rig, pattern, np.nan_to_num(depth_ir, nan=np.inf))
+    ir_on = _camera_noise(np.clip(ambient_ir + dots, 0, None) ** cfg.ir_gamma, cfg, rng, rig)
+    ir_off = _camera_noise(ambient_ir ** cfg.ir_gamma, cfg, rng, rig)
+    if reference is None:
+        reference = render_reference(rig, cfg, pattern)
+
+    rect = rectification(rig)
+    pts_ir_cam = transform_points(rig.T_ir_from_rgb, p_ir_world)
+    gt = GroundTruth(
+        disparity=_disparity(t_rgb, p_rgb, rect.R_rect_from_rgb, rect.focal_px, rect.baseline_m).reshape(h, w),
+        depth_m=depth_rgb.astype(np.float32),
+        disparity_ir=_disparity(t_ir, pts_ir_cam, rect.R_rect_from_ir, rect.focal_px, rect.baseline_m).reshape(h, w),
+        depth_ir_m=depth_ir.astype(np.float32),
+        occluded=_occluded(p_rgb, rig, "ir", np.nan_to_num(depth_ir, nan=np.inf)).reshape(h, w),
+        occluded_ir=_occluded(p_ir_world, rig, "rgb", np.nan_to_num(depth_rgb, nan=np.inf)).reshape(h, w),
+    )
+    return Capture(rgb, ir_on, reference, rig, ir_off, gt, name=f"scene_{seed:05d}")

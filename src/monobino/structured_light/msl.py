@@ -1,0 +1,118 @@
+"""Structured-light depth in the IR frame: binarise, block-match against the reference, validate, eq. 1."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from monobino.errors import MonobinoError, check_image, check_same_size
+from monobino.rig import Rig
+from monobino.structured_light.binarize import binarize
+from monobino.structured_light.depth import depth_to_msl_disparity, msl_disparity_to_depth
+from monobino.structured_light.match import block_match
+
+
+@dataclass(frozen=True)
+class MSLConfig:
+    """Structured-light matching."""
+
+    window: int = 21
+    """Matching window side, pixels (odd; the paper uses 21×21)."""
+    binarize_window: int = 11
+    """Side of the local-mean box used for binarisation, pixels (odd)."""
+    binarize_offset: float = 0.012
+    """A pixel is 'on' only this far above its local mean (in [0, 1] units): keeps noise off."""
+    min_depth_m: float = 0.4
+    """Nearest depth searched, metres."""
+    max_depth_m: float = 4.0
+    """Farthest depth searched, metres."""
+    max_cost: float = 0.3
+    """Largest accepted Hamming cost, as a fraction of the window."""
+    uniqueness: float = 0.15
+    """Second-best cost must exceed the best by this fraction of itself."""
+    min_fill: float = 0.04
+    """Smallest fraction of 'on' pixels in a window (no speckles there: dark, far or washed out)."""
+    speckle_size: int = 200
+    """Connected disparity blobs smaller than this (pixels at 1280×960, scaled with the image area) are removed."""
+    speckle_range_px: float = 1.0
+    """Disparity step that separates blobs for the speckle filter, pixels."""
+
+
+@dataclass(eq=False)
+class MSLResult:
+    """Structured-light output in the IR image (undistorted IR pixels).
+
+    ``disparity``: (H, W) float32 ``d_m`` of eq. 1, pixels (0 at ``Z_ref``), NaN = invalid;
+    ``depth_m``: (H, W) float32 z-depth, metres, IR frame, NaN = invalid; ``valid``: (H, W) bool.
+    """
+
+    disparity: np.ndarray
+    depth_m: np.ndarray
+    valid: np.ndarray
+
+    @property
+    def density(self) -> float:
+        """Fraction of pixels with a depth."""
+        return float(self.valid.mean())
+
+
+def shift_range(rig: Rig, config: MSLConfig) -> tuple[int, int]:
+    """Integer shifts ``t = u_ref - u_live`` that cover ``[min_depth_m, max_depth_m]`` → (t_min, n_hyp)."""
+    b, f, z_ref = rig.msl_baseline_m, rig.ir.fx, rig.reference_distance_m
+    d = depth_to_msl_disparity(np.array([config.min_depth_m, config.max_depth_m]), b, f, z_ref)
+    t = -rig.msl_shift_sign * d
+    t_min = int(np.floor(t.min())) - 1
+    t_max = int(np.ceil(t.max())) + 1
+    return t_min, t_max - t_min + 1
+
+
+def _check(config: MSLConfig) -> None:
+    for name in ("window", "binarize_window"):
+        v = getattr(config, name)
+        if v < 3 or v % 2 == 0:
+            raise MonobinoError(f"msl.{name}: must be an odd number >= 3, got {v}")
+    if not 0 < config.min_depth_m < config.max_depth_m:
+        raise MonobinoError(f"msl: need 0 < min_depth_m < max_depth_m, got {config.min_depth_m}, {config.max_depth_m}")
+
+
+def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig = MSLConfig()) -> MSLResult:
+    """Structured-light depth from the live IR image and the reference image.
+
+    Args:
+        ir: (H, W) float32 in [0, 1], IR camera, projector on.
+        reference: (H, W) float32 in [0, 1], the IR camera's image of the pattern on the wall at ``Z_ref``.
+        rig: the device; the sign of the shift follows from the projector's pose.
+        config: matching parameters.
+
+    Returns:
+        :class:`MSLResult` on the undistorted IR pixel grid (the IR image itself when it has no
+        distortion).
+    """
+    check_image(ir, "H W", name="ir")
+    check_image(reference, "H W", name="reference")
+    check_same_size(ir.shape, reference.shape, "ir", "reference")
+    _check(config)
+    if rig.ir.has_distortion:
+        ir = cv2.undistort(ir, rig.ir.K, rig.ir.D)
+        reference = cv2.undistort(reference, rig.ir.K, rig.ir.D)
+    live_b = binarize(ir, config.binarize_window, config.binarize_offset)
+    ref_b = binarize(reference, config.binarize_window, config.binarize_offset)
+    t_min, n_hyp = shift_range(rig, config)
+    r = config.window // 2
+    shift, _ = block_match(live_b, ref_b, t_min, n_hyp, r, config.max_cost, config.uniqueness)
+    fill = cv2.blur(live_b.astype(np.float32), (config.window, config.window), borderType=cv2.BORDER_CONSTANT)
+    shift[fill < config.min_fill] = np.nan
+    h, w = ir.shape
+    max_size = int(round(config.speckle_size * (h * w) / (1280 * 960)))
+    if max_size > 0:
+        fixed = np.where(np.isfinite(shift), np.rint(shift * 16), -32768).astype(np.int16)
+        cv2.filterSpeckles(fixed, -32768, max_size, int(round(config.speckle_range_px * 16)))
+        shift[fixed == -32768] = np.nan
+    d_m = (-rig.msl_shift_sign * shift).astype(np.float32)
+    depth = msl_disparity_to_depth(d_m, rig.msl_baseline_m, rig.ir.fx, rig.reference_distance_m)
+    depth[(depth < config.min_depth_m) | (depth > config.max_depth_m)] = np.nan
+    valid = np.isfinite(depth)
+    d_m[~valid] = np.nan
+    return MSLResult(d_m, depth, valid)
