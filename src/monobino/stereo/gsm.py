@@ -24,7 +24,7 @@ def gsm_modulate(scores: np.ndarray, hints: np.ndarray, lam: float = 10.0, sigma
         (H, W, D) float32 modulated scores.
 
     >>> s = np.full((1, 1, 5), 0.5, np.float32); g = np.array([[2.0]])
-    >>> gsm_modulate(s, g, lam=4.0)[0, 0].round(3).tolist()
+    >>> [round(float(x), 3) for x in gsm_modulate(s, g, lam=4.0)[0, 0]]
     [0.271, 1.213, 2.0, 1.213, 0.271]
     """
     if lam < 1:

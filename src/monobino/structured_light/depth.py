@@ -22,11 +22,10 @@ def msl_disparity_to_depth(d_m: np.ndarray, baseline_m: float, focal_px: float, 
     >>> float(msl_disparity_to_depth(np.float32(0.0), 0.063, 1066.7, 0.8))
     0.800000011920929
     """
-    d = np.asarray(d_m, dtype=np.float64)
+    d = np.asarray(d_m, dtype=np.float32)
+    inv = np.float32(1.0 / z_ref_m) - d * np.float32(1.0 / (baseline_m * focal_px))
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / z_ref_m - d / (baseline_m * focal_px)
-        z = np.where(inv > 0, 1.0 / inv, np.nan)
-    return z.astype(np.float32)
+        return np.where(inv > 0, np.float32(1.0) / inv, np.float32(np.nan)).astype(np.float32)
 
 
 def depth_to_msl_disparity(depth_m: np.ndarray, baseline_m: float, focal_px: float, z_ref_m: float) -> np.ndarray:

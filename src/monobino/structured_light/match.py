@@ -12,23 +12,21 @@ import numba as nb
 import numpy as np
 
 
-@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
-def _match(a, b, r, ndisp, bits, keys_scratch, mask_scratch, max_cost, uniqueness, disp, cost):
+@nb.njit(inline="always", fastmath=True, boundscheck=False)
+def _match_impl(a, b, r, ndisp, bits, kt, nstrips, max_cost, uniqueness, disp, cost):
     H, W = disp.shape
     Wp = W + 2 * r
-    nstrips = keys_scratch.shape[0]
     rows_per = (H + nstrips - 1) // nstrips
     low = (1 << bits) - 1
-    big = keys_scratch.dtype.type(-1)  # all ones: larger than any key
+    big = kt(-1)  # all ones: larger than any key
     for s in nb.prange(nstrips):
         y0 = s * rows_per
         y1 = min(H, y0 + rows_per)
         if y0 >= y1:
             continue
         cs = np.zeros((Wp, ndisp), np.int16)
-        keys = keys_scratch[s]
-        mask = mask_scratch[s]
-        kt = keys.dtype.type
+        keys = np.empty(ndisp, kt)
+        mask = np.zeros(ndisp, kt)
         for yy in range(y0, y0 + 2 * r + 1):
             for xp in range(Wp):
                 av = a[yy, xp]
@@ -86,12 +84,42 @@ def _match(a, b, r, ndisp, bits, keys_scratch, mask_scratch, max_cost, uniquenes
                 disp[y, x] = kb + delta
 
 
-def block_match(live: np.ndarray, ref: np.ndarray, t_min: int, n_hyp: int, radius: int,
+# The packing shift is a compile-time constant in each variant: 7 bits of hypothesis index in
+# 16-bit keys (up to 128 hypotheses, the fast path), 16 bits in 32-bit keys beyond.
+@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+def _match16(a, b, r, ndisp, nstrips, max_cost, uniqueness, disp, cost):
+    _match_impl(a, b, r, ndisp, 7, np.uint16, nstrips, max_cost, uniqueness, disp, cost)
+
+
+@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+def _match32(a, b, r, ndisp, nstrips, max_cost, uniqueness, disp, cost):
+    _match_impl(a, b, r, ndisp, 16, np.uint32, nstrips, max_cost, uniqueness, disp, cost)
+
+
+def pad_reference(ref: np.ndarray, t_min: int, n_hyp: int, radius: int) -> np.ndarray:
+    """The binarised reference laid out for :func:`block_match` (a device constant: compute once).
+
+    Returns:
+        (H + 2 radius, W + 2 radius + n_hyp - 1) uint8; element ``[yy, xp + k]`` holds reference
+        column ``xp - radius + t_min + k`` of row ``yy - radius``, and 2 (never matches) outside.
+    """
+    H, W = ref.shape
+    r = radius
+    b = np.full((H + 2 * r, W + 2 * r + n_hyp - 1), 2, np.uint8)
+    c0 = max(0, t_min - r)
+    c1 = min(W, W + r + t_min + n_hyp - 1)
+    b[r:r + H, c0 - t_min + r:c1 - t_min + r] = ref[:, c0:c1]
+    return b
+
+
+def block_match(live: np.ndarray, ref_padded: np.ndarray, t_min: int, n_hyp: int, radius: int,
                 max_cost: float, uniqueness: float, threads: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Match each live pixel's window against reference windows shifted along the row.
 
     Args:
-        live, ref: (H, W) uint8 in {0, 1}, the binarised live and reference images.
+        live: (H, W) uint8 in {0, 1}, the binarised live image.
+        ref_padded: the binarised reference image from :func:`pad_reference` with the same
+            ``t_min``, ``n_hyp`` and ``radius``.
         t_min: first shift, pixels; hypothesis k compares live column x with reference column
             ``x + t_min + k``.
         n_hyp: number of hypotheses (integer shifts).
@@ -109,19 +137,17 @@ def block_match(live: np.ndarray, ref: np.ndarray, t_min: int, n_hyp: int, radiu
     r = radius
     a = np.full((H + 2 * r, W + 2 * r), 3, np.uint8)
     a[r:r + H, r:r + W] = live
-    # b[yy, xp + k] holds reference column (xp - r + t_min + k); outside the image: never matches.
-    b = np.full((H + 2 * r, W + 2 * r + n_hyp - 1), 2, np.uint8)
-    c0 = max(0, t_min - r)
-    c1 = min(W, W + r + t_min + n_hyp - 1)
-    b[r:r + H, c0 - t_min + r:c1 - t_min + r] = ref[:, c0:c1]
-    bits = max(1, int(np.ceil(np.log2(n_hyp))))
+    b = ref_padded
+    if b.shape != (H + 2 * r, W + 2 * r + n_hyp - 1):
+        raise ValueError(f"block_match: ref_padded has shape {b.shape}; build it with pad_reference")
     area = (2 * r + 1) ** 2
-    dtype = np.uint16 if (area << bits) + (1 << bits) < 65535 else np.uint32
+    if n_hyp > 65536 or area > 65535:
+        raise ValueError(f"block_match: at most 65536 hypotheses and a 255x255 window (got {n_hyp}, {2 * r + 1})")
     n_strips = max(1, threads or nb.get_num_threads()) * 2
-    keys = np.zeros((n_strips, n_hyp), dtype)
-    mask = np.zeros((n_strips, n_hyp), dtype)
     disp = np.empty((H, W), np.float32)
     cost = np.empty((H, W), np.int32)
-    _match(a, b, r, n_hyp, bits, keys, mask, int(max_cost * area), float(uniqueness), disp, cost)
+    fast = n_hyp <= 128 and (area << 7) + 128 < 65536
+    kernel = _match16 if fast else _match32
+    kernel(a, b, r, n_hyp, n_strips, int(max_cost * area), float(uniqueness), disp, cost)
     disp += np.float32(t_min)
     return disp, cost

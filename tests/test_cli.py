@@ -1,0 +1,80 @@
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from monobino.cli import main
+from monobino.io.images import read_depth_png, read_pfm
+from monobino.io.pointcloud import read_ply
+
+
+def test_rig_command(capsys, tiny_rig_file):
+    assert main(["rig", "--template"]) == 0
+    assert "reference_distance_m: 0.80" in capsys.readouterr().out
+    assert main(["rig", "--check", str(tiny_rig_file)]) == 0
+    assert "ok: 320x240" in capsys.readouterr().out
+    assert main(["rig", "--preset", "full"]) == 0
+    assert "1280" in capsys.readouterr().out
+
+
+def test_simulate_is_resumable(tmp_path, tiny_rig_file, capsys):
+    out = tmp_path / "sim"
+    assert main(["simulate", "--out", str(out), "--scenes", "2", "--seed", "5", "--rig", str(tiny_rig_file)]) == 0
+    first = (out / "scene_00005" / "ir.png").stat().st_mtime_ns
+    assert main(["simulate", "--out", str(out), "--scenes", "3", "--seed", "5", "--rig", str(tiny_rig_file)]) == 0
+    assert (out / "scene_00005" / "ir.png").stat().st_mtime_ns == first
+    assert sorted(p.name for p in out.iterdir()) == ["scene_00005", "scene_00006", "scene_00007"]
+
+
+@pytest.mark.parametrize("method", ["sgbm", "msl", "guided-sgm"])
+def test_run_writes_aligned_outputs(tmp_path, tiny_capture_dir, tiny_capture, method):
+    out = tmp_path / "out"
+    assert main(["run", str(tiny_capture_dir), "--out", str(out), "--method", method]) == 0
+    disp = read_pfm(out / "disparity.pfm")
+    depth = read_depth_png(out / "depth.png")
+    assert disp.shape == depth.shape == tiny_capture.rgb.shape[:2]
+    ok = np.isfinite(disp) & np.isfinite(depth)
+    rig = tiny_capture.rig
+    np.testing.assert_allclose(depth[ok], rig.stereo_baseline_m * rig.rgb.fx / disp[ok], rtol=0.01, atol=0.002)
+    pts, cols = read_ply(out / "cloud.ply")
+    assert len(pts) == np.isfinite(depth).sum() and cols is not None
+    for name in ("msl_depth.png", "disparity_preview.png", "depth_preview.png", "error.png"):
+        assert (out / name).exists()
+
+
+def test_evaluate_writes_table(tmp_path, tiny_capture_dir, capsys):
+    root = tmp_path / "caps"
+    shutil.copytree(tiny_capture_dir, root / tiny_capture_dir.name)
+    assert main(["evaluate", str(root), "--out", str(tmp_path / "ev")]) == 0
+    md = (tmp_path / "ev" / "results.md").read_text()
+    for m in ("sgbm", "msl", "guided-sgm"):
+        assert f"| {m} |" in md
+    assert (tmp_path / "ev" / "results.json").exists()
+    assert any((tmp_path / "ev" / "error_maps").glob("*.png"))
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "monobino.cli", *args], capture_output=True, text=True)
+
+
+def test_bad_input_one_line_no_traceback_and_old_result_kept(tmp_path, tiny_capture_dir):
+    out = tmp_path / "out"
+    assert main(["run", str(tiny_capture_dir), "--out", str(out), "--method", "msl"]) == 0
+    before = (out / "disparity.pfm").read_bytes()
+    bad = tmp_path / "bad"
+    shutil.copytree(tiny_capture_dir, bad)
+    (bad / "rig.yaml").write_text((bad / "rig.yaml").read_text().replace("reference_distance_m", "ref_dist"))
+    cases = [
+        ([str(tmp_path / "missing")], "capture folder does not exist"),
+        ([str(bad)], "reference_distance_m': missing"),
+    ]
+    for args, msg in cases:
+        r = _cli("run", *args, "--out", str(out))
+        assert r.returncode == 2, r.stderr
+        assert msg in r.stderr and "Traceback" not in r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1
+    assert (out / "disparity.pfm").read_bytes() == before
+    r = _cli("evaluate", str(tmp_path / "nowhere"))
+    assert r.returncode == 2 and "does not exist" in r.stderr

@@ -1,0 +1,74 @@
+import numpy as np
+import pytest
+
+from monobino.errors import MonobinoError
+from monobino.io.atomic import atomic_output_dir
+from monobino.io.capture import read_capture
+from monobino.io.images import read_depth_png, read_image, read_pfm, write_depth_png, write_pfm
+from monobino.io.pointcloud import read_ply, write_ply
+
+
+def test_pfm_round_trip_and_row_order(tmp_path):
+    a = np.arange(12, dtype=np.float32).reshape(3, 4)
+    a[0, 0] = np.inf
+    write_pfm(tmp_path / "a.pfm", a)
+    raw = (tmp_path / "a.pfm").read_bytes()
+    body = np.frombuffer(raw[raw.index(b"-1.0\n") + 5:], "<f4").reshape(3, 4)
+    np.testing.assert_array_equal(body[0], a[2])  # stored bottom row first
+    np.testing.assert_array_equal(read_pfm(tmp_path / "a.pfm"), a)
+    (tmp_path / "b.pfm").write_bytes(b"P7\n4 3\n-1\n")
+    with pytest.raises(MonobinoError, match="bad header"):
+        read_pfm(tmp_path / "b.pfm")
+    (tmp_path / "c.pfm").write_bytes(raw[:-8])
+    with pytest.raises(MonobinoError, match="truncated"):
+        read_pfm(tmp_path / "c.pfm")
+
+
+def test_depth_png_is_millimetres(tmp_path):
+    d = np.array([[0.5, 1.2345, np.nan, -1.0]], np.float32)
+    write_depth_png(tmp_path / "d.png", d)
+    import cv2
+
+    raw = cv2.imread(str(tmp_path / "d.png"), cv2.IMREAD_UNCHANGED)
+    assert raw.dtype == np.uint16 and raw.tolist() == [[500, 1234, 0, 0]]
+    back = read_depth_png(tmp_path / "d.png")
+    assert back[0, 0] == pytest.approx(0.5) and np.isnan(back[0, 2:]).all()
+
+
+def test_ply_round_trip(tmp_path):
+    pts = np.random.default_rng(0).random((10, 3)).astype(np.float32)
+    cols = np.random.default_rng(1).random((10, 3))
+    write_ply(tmp_path / "c.ply", pts, cols)
+    p, c = read_ply(tmp_path / "c.ply")
+    np.testing.assert_array_equal(p, pts)
+    np.testing.assert_array_equal(c, np.rint(cols * 255).astype(np.uint8))
+
+
+def test_atomic_dir_keeps_old_result_on_failure(tmp_path):
+    out = tmp_path / "out"
+    with atomic_output_dir(out) as stage:
+        (stage / "a.txt").write_text("old")
+    with pytest.raises(RuntimeError):
+        with atomic_output_dir(out) as stage:
+            (stage / "a.txt").write_text("new")
+            raise RuntimeError("interrupted")
+    assert (out / "a.txt").read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+
+
+def test_truncated_image_and_wrong_size(tmp_path, tiny_capture_dir):
+    import shutil
+
+    cap = tmp_path / "cap"
+    shutil.copytree(tiny_capture_dir, cap)
+    data = (cap / "ir.png").read_bytes()
+    (cap / "ir.png").write_bytes(data[: len(data) // 3])
+    with pytest.raises(MonobinoError, match="ir.png: unreadable or truncated"):
+        read_capture(cap)
+    import cv2
+
+    cv2.imwrite(str(cap / "ir.png"), np.zeros((10, 12), np.uint8))
+    with pytest.raises(MonobinoError, match="ir.png: size 12x10 differs"):
+        read_capture(cap)
+    with pytest.raises(MonobinoError, match="file not found"):
+        read_image(cap / "missing.png")

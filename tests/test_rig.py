@@ -1,0 +1,117 @@
+import numpy as np
+import pytest
+import yaml
+
+from monobino.errors import MonobinoError
+from monobino.rig import TEMPLATE, Rig, load_rig, preset, rectification, rig_from_dict, rig_to_dict, save_rig
+
+
+def test_presets_match_the_paper():
+    full, half = preset("full"), preset("half")
+    assert full.image_size == (1280, 960) and half.image_size == (640, 480)
+    assert full.rgb.fx == pytest.approx(1066.67, abs=0.01)
+    assert half.rgb.fx == pytest.approx(533.33, abs=0.01) and half.rgb.cx == 319.5
+    assert full.stereo_baseline_m == pytest.approx(0.09414)
+    assert full.msl_baseline_m == pytest.approx(0.063)
+    assert full.reference_distance_m == 0.8
+    assert full.msl_shift_sign == 1 and full.is_rectified
+
+
+def test_yaml_round_trip(tmp_path):
+    rig = preset("half")
+    save_rig(rig, tmp_path / "rig.yaml")
+    back = load_rig(tmp_path / "rig.yaml")
+    assert rig_to_dict(back) == rig_to_dict(rig)
+    np.testing.assert_allclose(back.T_rgb_from_ir @ rig.T_ir_from_rgb, np.eye(4), atol=1e-12)
+
+
+def test_template_is_a_valid_rig(tmp_path):
+    (tmp_path / "t.yaml").write_text(TEMPLATE)
+    rig = load_rig(tmp_path / "t.yaml")
+    assert rig.image_size == (1280, 960) and rig.msl_shift_sign == 1
+
+
+def _base():
+    return yaml.safe_load(TEMPLATE)
+
+
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda d: d.pop("reference_distance_m"), "reference_distance_m': missing"),
+        (lambda d: d["rgb"].pop("fx"), "rgb.fx': missing"),
+        (lambda d: d["ir"].__setitem__("fy", float("nan")), "ir.fy': is nan"),
+        (lambda d: d["rgb"].__setitem__("fx", -5), "rgb.fx': must be positive"),
+        (lambda d: d["rgb"].__setitem__("fx", 0), "rgb.fx': must be positive"),
+        (lambda d: d.__setitem__("image_size", [640]), "image_size"),
+        (lambda d: d.__setitem__("T_ir_from_rgb", [[1, 0], [0, 1]]), "T_ir_from_rgb': expected a 4x4"),
+        (lambda d: d["T_ir_from_rgb"][0].__setitem__(0, 2.0), "not a rotation"),
+        (lambda d: d["T_projector_from_ir"][2].__setitem__(3, 0.05), "offset along the IR camera's x axis"),
+        (lambda d: d["rgb"].__setitem__("dist", [0, 0]), "rgb.dist"),
+    ],
+)
+def test_rejections_name_the_field(mutate, message, tmp_path):
+    d = _base()
+    mutate(d)
+    p = tmp_path / "rig.yaml"
+    p.write_text(yaml.safe_dump(d))
+    with pytest.raises(MonobinoError, match=message.replace("'", ".").replace("(", r"\(")) as e:
+        load_rig(p)
+    assert str(p) in str(e.value)
+
+
+def test_malformed_and_missing_files(tmp_path):
+    p = tmp_path / "bad.yaml"
+    p.write_text("image_size: [1280, 960\nrgb: {")
+    with pytest.raises(MonobinoError, match="malformed YAML"):
+        load_rig(p)
+    with pytest.raises(MonobinoError, match="not found"):
+        load_rig(tmp_path / "nope.yaml")
+
+
+def _rotated_rig() -> Rig:
+    base = preset("half")
+    a = np.deg2rad(2.0)
+    R = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = [-0.094, 0.002, 0.001]
+    d = rig_to_dict(base)
+    d["T_ir_from_rgb"] = T.tolist()
+    d["ir"]["fx"] = d["ir"]["fy"] = 540.0
+    d["rgb"]["dist"] = [0.05, -0.01, 0, 0, 0]
+    return rig_from_dict(d)
+
+
+def test_rectification_puts_matches_on_one_row():
+    import cv2
+
+    rig = _rotated_rig()
+    rect = rectification(rig)
+    assert not rect.identity
+    rng = np.random.default_rng(0)
+    pts = np.column_stack([rng.uniform(-0.5, 0.5, 50), rng.uniform(-0.4, 0.4, 50), rng.uniform(0.8, 3, 50)])
+    uv_l, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), rig.rgb.K, rig.rgb.D)
+    T = rig.T_ir_from_rgb
+    uv_r, _ = cv2.projectPoints(pts, cv2.Rodrigues(T[:3, :3])[0], T[:3, 3], rig.ir.K, rig.ir.D)
+    P = rect.K
+    l = cv2.undistortPoints(uv_l, rig.rgb.K, rig.rgb.D, R=rect.R_rect_from_rgb, P=P).reshape(-1, 2)
+    r = cv2.undistortPoints(uv_r, rig.ir.K, rig.ir.D, R=rect.R_rect_from_ir, P=P).reshape(-1, 2)
+    np.testing.assert_allclose(l[:, 1], r[:, 1], atol=0.05)
+    z_rect = (pts @ rect.R_rect_from_rgb.T)[:, 2]
+    np.testing.assert_allclose(l[:, 0] - r[:, 0], rect.focal_px * rect.baseline_m / z_rect, rtol=2e-3)
+
+
+def test_maps_back_to_original_rgb_pixels():
+    rig = _rotated_rig()
+    rect = rectification(rig)
+    w, h = rect.size
+    u, _ = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    back = rect.to_original_rgb(u)
+    # The rectified column of an original pixel is what the back map says it is.
+    ok = np.isfinite(back)
+    assert ok.mean() > 0.8  # alpha=0 rectification crops the borders
+    np.testing.assert_allclose(back[ok], np.rint(rect.back_maps[0][ok]), atol=0.51)
+    depth = rect.depth_to_original_rgb(np.full((h, w), 2.0, np.float32))
+    # A fronto-parallel plane in the rectified frame is slightly tilted in the original one.
+    assert np.nanmax(np.abs(depth - 2.0)) < 0.1 and np.nanstd(depth) > 1e-4
