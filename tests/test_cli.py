@@ -66,9 +66,13 @@ def test_bad_input_one_line_no_traceback_and_old_result_kept(tmp_path, tiny_capt
     bad = tmp_path / "bad"
     shutil.copytree(tiny_capture_dir, bad)
     (bad / "rig.yaml").write_text((bad / "rig.yaml").read_text().replace("reference_distance_m", "ref_dist"))
+    truncated = tmp_path / "truncated"
+    shutil.copytree(tiny_capture_dir, truncated)
+    (truncated / "ir.png").write_bytes((truncated / "ir.png").read_bytes()[:500])
     cases = [
         ([str(tmp_path / "missing")], "capture folder does not exist"),
         ([str(bad)], "reference_distance_m': missing"),
+        ([str(truncated)], "ir.png: unreadable or truncated image"),
     ]
     for args, msg in cases:
         r = _cli("run", *args, "--out", str(out))

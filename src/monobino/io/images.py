@@ -11,6 +11,10 @@ import numpy as np
 from monobino.errors import MonobinoError
 from monobino.io.atomic import atomic_write_bytes
 
+# A truncated file is reported once, by us, as a one-line error: keep OpenCV's decoder warnings quiet.
+if hasattr(cv2, "setLogLevel"):
+    cv2.setLogLevel(2)  # 2 = errors only
+
 
 def read_image(path: str | Path, grey: bool = False) -> np.ndarray:
     """Read an 8- or 16-bit image as float32 in [0, 1].
