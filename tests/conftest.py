@@ -1,4 +1,3 @@
-import numpy as np
 import pytest
 
 from monobino.rig import Rig, preset, save_rig

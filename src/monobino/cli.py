@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Literal, Union
 
 import numpy as np
 import tyro
@@ -187,8 +187,6 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``monobino`` console script; returns the exit status."""
     argv = sys.argv[1:] if argv is None else argv
     types = tuple(Annotated[cls, tyro.conf.subcommand(name)] for name, (cls, _) in COMMANDS.items())
-    from typing import Union
-
     args = tyro.cli(Union[types], args=argv, prog="monobino",  # type: ignore[valid-type]
                     description="Depth from RGB + filterless IR + speckle projector (structured light fused into stereo).")
     for cls, fn in COMMANDS.values():
