@@ -40,7 +40,6 @@ def main() -> None:
     rig = preset("full")
     cap = simulate_capture(rig, seed=3)
     # Pick the near limit that gives exactly the requested number of hypotheses.
-    cfg = MSLConfig()
     for z in np.linspace(0.8, 0.3, 2001):
         cfg = replace(MSLConfig(), min_depth_m=float(z), speckle_size=args.speckle_size)
         if shift_range(rig, cfg)[1] >= args.hypotheses:
