@@ -10,7 +10,7 @@ from monobino.cli import main
 from monobino.io.images import read_depth_png, read_pfm
 from monobino.evaluation.metrics import disparity_metrics
 from monobino.io.pointcloud import read_ply
-from monobino.stereo.networks import build_model, model_config, save_model
+from monobino.stereo.networks import RAFT_PRESETS, build_model, save_model
 
 
 def test_rig_command(capsys, tiny_rig_file):
@@ -45,20 +45,33 @@ def test_run_writes_aligned_outputs(tmp_path, tiny_capture_dir, tiny_capture, me
     assert len(pts) == np.isfinite(depth).sum() and cols is not None
     for name in ("msl_depth.png", "disparity_preview.png", "depth_preview.png", "error.png"):
         assert (out / name).exists()
+    # Outputs are readable by others, as a plain write would make them (umask 022 here).
+    assert (out.stat().st_mode & 0o777) == 0o755 and ((out / "depth.png").stat().st_mode & 0o777) == 0o644
 
 
-def test_evaluate_writes_table(tmp_path, tiny_capture_dir, capsys):
+def test_evaluate_writes_table_and_reuses_its_cache(tmp_path, tiny_capture_dir, capsys):
     root = tmp_path / "caps"
     shutil.copytree(tiny_capture_dir, root / tiny_capture_dir.name)
-    assert main(["evaluate", str(root), "--out", str(tmp_path / "ev")]) == 0
+    # ``captures:PATH`` names the same folder as PATH.
+    assert main(["evaluate", f"captures:{root}", "--out", str(tmp_path / "ev")]) == 0
     md = (tmp_path / "ev" / "results.md").read_text()
     for m in ("sgbm", "msl", "guided-sgm", "raft-om-g", "raft-o"):
         assert f"| {m} |" in md
     assert "Table 1" in md
-    table1 = json.loads((tmp_path / "ev" / "results.json").read_text())["table1"]
+    result = json.loads((tmp_path / "ev" / "results.json").read_text())
+    table1 = result["table1"]
     assert set(table1) == {"raft-om-g", "raft-om", "raft-m", "raft-o"}
-    assert all(0 <= table1[m][r]["epe"] < 50 for m in table1 for r in ("passive", "speckled"))
-    assert any((tmp_path / "ev" / "error_maps").glob("*.png"))
+    # The guided network with 5% of the GT as hints is accurate; the passive ones are not, yet.
+    assert table1["raft-om-g"]["passive"]["epe"] < 1.5 and table1["raft-om-g"]["passive"]["bad_2"] < 12
+    assert result["metrics"]["all"]["msl"]["on"]["bad_2"] < 2.0
+    maps = sorted((tmp_path / "ev" / "error_maps").glob("*.png"))
+    assert maps
+    # A second run reuses the stored sums: nothing is recomputed (the error maps stay untouched).
+    cache = tmp_path / "ev" / "per_capture" / f"{tiny_capture_dir.name}.json"
+    stamp = cache.stat().st_mtime_ns, maps[0].stat().st_mtime_ns
+    assert main(["evaluate", str(root), "--out", str(tmp_path / "ev")]) == 0
+    assert (cache.stat().st_mtime_ns, maps[0].stat().st_mtime_ns) == stamp
+    assert json.loads((tmp_path / "ev" / "results.json").read_text())["metrics"] == result["metrics"]
 
 
 def test_run_uses_the_bundled_guided_network_by_default(tmp_path, tiny_capture_dir, tiny_capture):
@@ -77,7 +90,7 @@ def test_run_uses_the_bundled_guided_network_by_default(tmp_path, tiny_capture_d
 
 def test_run_accepts_a_checkpoint_path(tmp_path, tiny_capture_dir):
     ckpt = tmp_path / "mine.pt"
-    save_model(ckpt, build_model(model_config("raft", "tiny")), {"guided": False})
+    save_model(ckpt, build_model(RAFT_PRESETS["tiny"]), {"guided": False})
     assert main(["run", str(tiny_capture_dir), "--out", str(tmp_path / "o"), "--method", str(ckpt)]) == 0
     assert np.isfinite(read_pfm(tmp_path / "o" / "disparity.pfm")).all()
 

@@ -8,6 +8,8 @@ import sys
 import zlib
 
 import cv2
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -16,7 +18,7 @@ from monobino.datasets.irs import read_disparity_exr
 from monobino.errors import MonobinoError
 from monobino.io.images import read_image, read_pfm, write_image, write_pfm
 from monobino.reproject import degrade_like_msl
-from monobino.simulate.modify import modify_right
+from monobino.simulate.modified_right import modify_right
 
 H, W = 24, 40
 RNG = np.random.default_rng(0)
@@ -70,7 +72,7 @@ def test_sceneflow_reads_pfm_rows_bottom_to_top(tmp_path):
     assert len(READERS["sceneflow"](root, split="TRAIN")) == 1
 
 
-def test_irs_reads_exr_and_rejects_a_missing_channel(tmp_path):
+def test_irs_reads_exr_and_rejects_a_broken_one(tmp_path):
     scene = tmp_path / "IRS" / "Home" / "ArchVizInterior03Data"
     _pair(scene / "l_1.png", scene / "r_1.png")
     assert cv2.imwrite(str(scene / "d_1.exr"), np.nan_to_num(DISP, nan=0.0))
@@ -79,11 +81,8 @@ def test_irs_reads_exr_and_rejects_a_missing_channel(tmp_path):
     bgr = np.dstack([DISP, DISP, DISP])
     cv2.imwrite(str(tmp_path / "c.exr"), np.nan_to_num(bgr, nan=0.0))
     np.testing.assert_allclose(read_disparity_exr(tmp_path / "c.exr")[1:], DISP[1:], atol=1e-3)  # R channel
-    raw = (tmp_path / "c.exr").read_bytes()
-    i = raw.index(b"chlist\0")
-    broken = raw[:i] + raw[i:i + 200].replace(b"R\0", b"Z\0", 1) + raw[i + 200:]
-    (tmp_path / "z.exr").write_bytes(broken)
-    with pytest.raises(MonobinoError, match=r"z.exr: no Y or R channel \(has B, G, Z\)"):
+    (tmp_path / "z.exr").write_bytes((tmp_path / "c.exr").read_bytes()[:40])
+    with pytest.raises(MonobinoError, match=r"z.exr: unreadable OpenEXR file"):
         read_disparity_exr(tmp_path / "z.exr")
 
 
@@ -170,9 +169,9 @@ def test_broken_samples_are_reported_by_path_and_the_rest_processed(tmp_path):
     reports = []
     ds = open_dataset(f"middlebury2014:{root}")
     names = [s.name for s in ds.samples(reports.append)]
-    assert names == ["A-perfect"]
+    assert names == ["A-perfect/im0"]
     assert len(reports) == 2
-    assert "B-perfect/disp0.pfm: not a PFM file (bad header)" in reports[0]
+    assert "B-perfect/disp0.pfm: not a PFM file" in reports[0]
     assert "C-perfect/disp0.pfm: GT size 40x25 differs from" in reports[1]
     with pytest.raises(MonobinoError, match="KIND:PATH"):
         open_dataset("nonsense:/x")
@@ -221,26 +220,45 @@ def test_modify_command_is_resumable_and_keeps_the_layout(tmp_path):
     mod = open_dataset(f"middlebury2014:{dst}")
     for s in mod.samples():
         np.testing.assert_allclose(s.left, LEFT, atol=1 / 255)
-        assert not np.allclose(s.right, read_image(root / s.name / "im1.png"))
-        np.testing.assert_array_equal(read_pfm(dst / s.name / "disp0.pfm")[1:], DISP[1:])
+        scene = Path(s.name).parent
+        assert not np.allclose(s.right, read_image(root / scene / "im1.png"))
+        np.testing.assert_array_equal(read_pfm(dst / scene / "disp0.pfm")[1:], DISP[1:])
     shutil.rmtree(dst / "B-perfect")
     assert subprocess.run(cmd, capture_output=True).returncode == 0
     assert (dst / "A-perfect" / "im1.png").stat().st_mtime_ns == first and (dst / "B-perfect" / "im1.png").exists()
 
 
-def test_evaluate_runs_on_a_dataset(tmp_path, tiny_capture):
-    root = tmp_path / "mb" / "scene-perfect"
-    write_image(root / "im0.png", tiny_capture.rgb)
-    write_image(root / "im1.png", tiny_capture.ir_off)
-    write_pfm(root / "disp0.pfm", tiny_capture.gt.disparity)
-    (root / "calib.txt").write_text("cam0=[266.7 0 160; 0 266.7 120; 0 0 1]\ndoffs=0\nbaseline=94.14\n")
+def test_evaluate_runs_on_a_dataset_and_keys_samples_by_their_path(tmp_path, tiny_capture):
+    # Two scenes with the same folder name in two sub-folders (as Middlebury's trainingQ / trainingH).
+    for sub in ("trainingQ", "trainingH"):
+        root = tmp_path / "mb" / sub / "Art"
+        write_image(root / "im0.png", tiny_capture.rgb)
+        write_image(root / "im1.png", tiny_capture.ir_off)
+        write_pfm(root / "disp0.pfm", tiny_capture.gt.disparity)
+        (root / "calib.txt").write_text("cam0=[266.7 0 160; 0 266.7 120; 0 0 1]\ndoffs=0\nbaseline=94.14\nndisp=48\n")
     out = tmp_path / "ev"
     r = subprocess.run([sys.executable, "-m", "monobino.cli", "evaluate", f"middlebury2014:{tmp_path / 'mb'}",
                         "--out", str(out), "--methods", "sgbm", "msl", "guided-sgm"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     import json
 
-    m = json.loads((out / "results.json").read_text())["metrics"]["all"]
-    # Modified pairs with hints: guided SGM far better than passive SGBM on the white-walled scene.
-    assert m["guided-sgm"]["on"]["bad_2"] < 0.6 * m["sgbm"]["off"]["bad_2"]
-    assert 0 < m["msl"]["on"]["density"] < 80 and m["msl"]["on"]["epe"] < 0.5
+    result = json.loads((out / "results.json").read_text())
+    assert result["samples"] == ["trainingH/Art/im0", "trainingQ/Art/im0"]
+    assert len(list((out / "per_sample").rglob("*.json"))) == 2
+    m = result["metrics"]["all"]
+    # The same speckled right image, with and without hints: the hints make SGM far better.
+    assert m["guided-sgm"]["on"]["bad_2"] < 0.6 * m["sgbm"]["on"]["bad_2"]
+    # The 'msl' row of a dataset is its GT degraded like structured light: holes, far and edge pixels
+    # removed (about half the pixels left), 0.2 px noise and 0.5% outliers.
+    assert 30 < m["msl"]["on"]["density"] < 70 and m["msl"]["on"]["epe"] < 0.5
+
+
+def test_the_search_range_comes_from_the_calibration_or_the_reader(tmp_path):
+    for name, calib in (("declared", "ndisp=48\n"), ("eth3d-style", "ndisp=40\nwidth=40\n"), ("none", "")):
+        root = tmp_path / name / "scene"
+        _pair(root / "im0.png", root / "im1.png")
+        _pfm_bottom_to_top(root / "disp0.pfm", DISP * 50)  # GT far beyond any range: it must not matter
+        (root / "calib.txt").write_text("cam0=[100 0 20; 0 100 12; 0 0 1]\nbaseline=100\n" + calib)
+    assert open_dataset(f"middlebury2014:{tmp_path / 'declared'}").load(0).num_disparities == 48
+    assert open_dataset(f"middlebury2014:{tmp_path / 'eth3d-style'}").load(0).num_disparities == 192
+    assert open_dataset(f"eth3d:{tmp_path / 'none'}").load(0).num_disparities == 64

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from monobino.errors import MonobinoError
-from monobino.io.atomic import atomic_output_dir
+from monobino.atomic import atomic_output_dir
 from monobino.io.capture import read_capture
 from monobino.io.images import read_depth_png, read_image, read_pfm, write_depth_png, write_pfm
 from monobino.io.pointcloud import read_ply, write_ply
@@ -13,11 +13,16 @@ def test_pfm_round_trip_and_row_order(tmp_path):
     a[0, 0] = np.inf
     write_pfm(tmp_path / "a.pfm", a)
     raw = (tmp_path / "a.pfm").read_bytes()
-    body = np.frombuffer(raw[raw.index(b"-1.0\n") + 5:], "<f4").reshape(3, 4)
+    assert raw.startswith(b"Pf\n4 3\n-1")  # grey, little-endian
+    body = np.frombuffer(raw[-48:], "<f4").reshape(3, 4)
     np.testing.assert_array_equal(body[0], a[2])  # stored bottom row first
     np.testing.assert_array_equal(read_pfm(tmp_path / "a.pfm"), a)
+    # A big-endian colour PFM written by another tool: the first channel is kept.
+    colour = np.stack([a, a + 100, a + 200], -1)[::-1].astype(">f4")
+    (tmp_path / "be.pfm").write_bytes(b"PF\n4 3\n1.0\n" + colour.tobytes())
+    np.testing.assert_array_equal(read_pfm(tmp_path / "be.pfm"), a)
     (tmp_path / "b.pfm").write_bytes(b"P7\n4 3\n-1\n")
-    with pytest.raises(MonobinoError, match="bad header"):
+    with pytest.raises(MonobinoError, match="not a PFM file"):
         read_pfm(tmp_path / "b.pfm")
     (tmp_path / "c.pfm").write_bytes(raw[:-8])
     with pytest.raises(MonobinoError, match="truncated"):

@@ -8,11 +8,14 @@ import torch
 
 from monobino.errors import MonobinoError
 from monobino.stereo.gsm import gsm_modulate
-from monobino.stereo.networks import ARCHITECTURES, build_model, load_model, model_config, network_disparity, save_model
+from monobino.stereo.networks import (PSMNET_PRESETS, RAFT_PRESETS, build_model, load_model, network_disparity,
+                                      save_model)
+from monobino.stereo.networks.infer import image_tensor, pad_to
 from monobino.stereo.networks.guidance import downsample_hints, gsm_allpairs, gsm_factor, normalised_correlation
 
 torch.set_num_threads(1)
 NAN = float("nan")
+PRESETS = {"raft": RAFT_PRESETS, "psmnet": PSMNET_PRESETS}
 
 
 @pytest.fixture(autouse=True)
@@ -29,7 +32,9 @@ def test_gsm_factor_peaks_at_hint_and_leaves_unhinted_pixels_alone():
     mask = torch.ones(2, 3, dtype=torch.bool)
     mask[1, 2] = False
     assert torch.equal(out[0][:, mask], scores[0][:, mask])  # nothing changes without a hint
-    assert bool((out >= 0).all())  # no score changes sign
+    # At the hint the gain is λ, one step away λ·exp(-1/2): a gain, never a sign flip.
+    gains = (out[0, :, 1, 2] / scores[0, :, 1, 2]).tolist()
+    assert gains[11] == pytest.approx(10.0) and gains[12] == pytest.approx(10.0 * math.exp(-0.5), rel=1e-5)
 
 
 def test_gsm_factor_matches_the_numpy_reference():
@@ -79,9 +84,9 @@ def test_normalised_correlation_is_in_unit_range_and_one_for_equal_features():
     np.testing.assert_allclose(torch.diagonal(c, dim1=2, dim2=3).numpy(), 0.0, atol=2e-3)
 
 
-@pytest.mark.parametrize("architecture,preset", [(a, p) for a in ARCHITECTURES for p in ARCHITECTURES[a][2]])
+@pytest.mark.parametrize("architecture,preset", [(a, p) for a in PRESETS for p in PRESETS[a]])
 def test_every_preset_runs_forward_and_backward(architecture, preset):
-    model = build_model(model_config(architecture, preset)).train()
+    model = build_model(PRESETS[architecture][preset]).train()
     div = model.config.divisor
     h, w = 2 * div if div > 16 else 32, 4 * div if div > 16 else 64
     left, right = torch.rand(1, 3, h, w), torch.rand(1, 3, h, w)
@@ -97,10 +102,10 @@ def test_every_preset_runs_forward_and_backward(architecture, preset):
         assert len(model(left, right)) == 1  # inference returns only the final estimate
 
 
-@pytest.mark.parametrize("architecture", list(ARCHITECTURES))
+@pytest.mark.parametrize("architecture", list(PRESETS))
 def test_hints_change_the_guided_output_only_through_the_volume(architecture):
     torch.manual_seed(0)
-    model = build_model(model_config(architecture, "tiny")).eval()
+    model = build_model(PRESETS[architecture]["tiny"]).eval()
     left, right = torch.rand(1, 3, 32, 64), torch.rand(1, 3, 32, 64)
     none = torch.full((1, 1, 32, 64), NAN)
     with torch.no_grad():
@@ -113,7 +118,7 @@ def test_hints_change_the_guided_output_only_through_the_volume(architecture):
 
 def test_checkpoint_round_trip(tmp_path):
     torch.manual_seed(1)
-    model = build_model(model_config("raft", "tiny")).eval()
+    model = build_model(PRESETS["raft"]["tiny"]).eval()
     left, right = torch.rand(1, 3, 32, 64), torch.rand(1, 3, 32, 64)
     with torch.no_grad():
         ref = model(left, right)[-1]
@@ -128,6 +133,19 @@ def test_checkpoint_round_trip(tmp_path):
         assert float((load_model(tmp_path / "h.pt")(left, right)[-1] - ref).abs().max()) < 0.05
 
 
+def test_a_checkpoint_whose_pickle_runs_code_is_refused(tmp_path):
+    marker = tmp_path / "pwned"
+
+    class Exploit:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    torch.save({"format": "monobino-network-2", "config": Exploit(), "state_dict": {}}, tmp_path / "evil.pt")
+    with pytest.raises(MonobinoError, match="refused"):
+        load_model(tmp_path / "evil.pt")
+    assert not marker.exists()  # nothing ran
+
+
 def test_bad_checkpoints_are_one_line_errors(tmp_path):
     with pytest.raises(MonobinoError, match="does not exist"):
         load_model(tmp_path / "missing.pt")
@@ -140,10 +158,16 @@ def test_bad_checkpoints_are_one_line_errors(tmp_path):
 
 
 def test_network_disparity_pads_and_crops_odd_sizes():
-    model = build_model(model_config("raft", "tiny")).eval()
+    model = build_model(PRESETS["raft"]["tiny"]).eval()
     rng = np.random.default_rng(0)
     left, right = rng.random((37, 70, 3), dtype=np.float32), rng.random((37, 70), dtype=np.float32)
     hints = np.full((37, 70), np.nan, np.float32)
     hints[::4, ::4] = 5.0
     d = network_disparity(model, left, right, hints)
-    assert d.shape == (37, 70) and d.dtype == np.float32 and np.isfinite(d).all() and (d >= 0).all()
+    assert d.shape == (37, 70) and d.dtype == np.float32 and np.isfinite(d).all()
+    # The same as running the model on the padded tensors by hand and cropping.
+    with torch.no_grad():
+        div = model.config.divisor
+        ht = pad_to(torch.from_numpy(hints)[None, None], div, NAN)
+        ref = model(pad_to(image_tensor(left), div), pad_to(image_tensor(right), div), ht)[-1][0, 0, :37, :70]
+    np.testing.assert_allclose(d, ref.clamp_min(0).numpy(), atol=1e-5)

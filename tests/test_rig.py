@@ -69,26 +69,30 @@ def test_malformed_and_missing_files(tmp_path):
         load_rig(tmp_path / "nope.yaml")
 
 
-def _rotated_rig() -> Rig:
+def _rotated_rig(ir_left: bool = False, distortion: bool = True) -> Rig:
     base = preset("half")
     a = np.deg2rad(2.0)
     R = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
     T = np.eye(4)
     T[:3, :3] = R
-    T[:3, 3] = [-0.094, 0.002, 0.001]
+    T[:3, 3] = [0.094 if ir_left else -0.094, 0.002, 0.001]
     d = rig_to_dict(base)
     d["T_ir_from_rgb"] = T.tolist()
     d["ir"]["fx"] = d["ir"]["fy"] = 540.0
-    d["rgb"]["dist"] = [0.05, -0.01, 0, 0, 0]
+    if distortion:
+        d["rgb"]["dist"] = [0.05, -0.01, 0, 0, 0]
+    if ir_left:  # the projector between the cameras: right of the IR camera
+        d["T_projector_from_ir"][0][3] = -0.063
     return rig_from_dict(d)
 
 
-def test_rectification_puts_matches_on_one_row():
+@pytest.mark.parametrize("ir_left", [False, True])
+def test_rectification_puts_matches_on_one_row_with_positive_disparity(ir_left):
     import cv2
 
-    rig = _rotated_rig()
+    rig = _rotated_rig(ir_left)
     rect = rectification(rig)
-    assert not rect.identity
+    assert not rect.identity and rect.mirrored == ir_left
     rng = np.random.default_rng(0)
     pts = np.column_stack([rng.uniform(-0.5, 0.5, 50), rng.uniform(-0.4, 0.4, 50), rng.uniform(0.8, 3, 50)])
     uv_l, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), rig.rgb.K, rig.rgb.D)
@@ -99,11 +103,32 @@ def test_rectification_puts_matches_on_one_row():
     r = cv2.undistortPoints(uv_r, rig.ir.K, rig.ir.D, R=rect.R_rect_from_ir, P=P).reshape(-1, 2)
     np.testing.assert_allclose(l[:, 1], r[:, 1], atol=0.05)
     z_rect = (pts @ rect.R_rect_from_rgb.T)[:, 2]
+    # d = x_left - x_right >= 0 in both layouts (the IR-left pair is mirrored).
     np.testing.assert_allclose(l[:, 0] - r[:, 0], rect.focal_px * rect.baseline_m / z_rect, rtol=2e-3)
+    # The rectified images are sampled where the points project: the maps agree with K.
+    mx, my = rect.rgb_maps
+    iu, iv = np.rint(l[:, 0]).astype(int), np.rint(l[:, 1]).astype(int)
+    ok = (iu >= 0) & (iu < rect.size[0]) & (iv >= 0) & (iv < rect.size[1])
+    np.testing.assert_allclose(mx[iv[ok], iu[ok]], uv_l[ok, 0, 0], atol=0.8)
 
 
-def test_maps_back_to_original_rgb_pixels():
-    rig = _rotated_rig()
+def test_an_ir_left_rectified_rig_is_mirrored_without_resampling():
+    d = rig_to_dict(preset("half"))
+    d["T_ir_from_rgb"][0][3] = 0.09414
+    d["T_projector_from_ir"][0][3] = -0.063
+    rect = rectification(rig_from_dict(d))
+    assert rect.mirrored and rect.focal_px == preset("half").rgb.fx and rect.baseline_m == pytest.approx(0.09414)
+    img = np.arange(12, dtype=np.float32).reshape(3, 4)
+    img = np.pad(img, ((0, 477), (0, 636)))
+    np.testing.assert_array_equal(rect.rectify_rgb(img), img[:, ::-1])
+    np.testing.assert_array_equal(rect.to_original_rgb(rect.rectify_rgb(img)), img)
+
+
+@pytest.mark.parametrize("ir_left", [False, True])
+def test_maps_back_to_original_rgb_pixels_and_depth(ir_left):
+    import cv2
+
+    rig = _rotated_rig(ir_left)
     rect = rectification(rig)
     w, h = rect.size
     u, _ = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
@@ -112,6 +137,13 @@ def test_maps_back_to_original_rgb_pixels():
     ok = np.isfinite(back)
     assert ok.mean() > 0.8  # alpha=0 rectification crops the borders
     np.testing.assert_allclose(back[ok], np.rint(rect.back_maps[0][ok]), atol=0.51)
+    # A plane at z = 2 m in the rectified frame, seen from the original RGB camera: each original
+    # pixel's ray meets it at the depth that the 3-D geometry gives.
     depth = rect.depth_to_original_rgb(np.full((h, w), 2.0, np.float32))
-    # A fronto-parallel plane in the rectified frame is slightly tilted in the original one.
-    assert np.nanmax(np.abs(depth - 2.0)) < 0.1 and np.nanstd(depth) > 1e-4
+    uu, vv = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    xy = cv2.undistortPoints(np.stack([uu.ravel(), vv.ravel()], -1)[:, None], rig.rgb.K, rig.rgb.D).reshape(h, w, 2)
+    rays = np.dstack([xy, np.ones((h, w))])
+    expected = 2.0 / (rays @ rect.R_rect_from_rgb[2])
+    ok = np.isfinite(depth)
+    np.testing.assert_allclose(depth[ok], expected[ok], rtol=1e-4)
+    assert np.nanstd(depth) > 1e-3  # the plane is tilted in the original frame: the test can tell

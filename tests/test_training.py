@@ -18,7 +18,8 @@ from monobino.stereo.networks.checkpoint import read_checkpoint
 from monobino.training.augment import augment_pair
 from monobino.training.config import TRAIN_PRESETS, AugmentConfig, HintConfig
 from monobino.training.data import StereoTrainingSet, open_source, pair_from_capture
-from monobino.training.trainer import train
+from monobino.training.loss import sequence_loss
+from monobino.training.trainer import _build, _resume, train
 
 torch.set_num_threads(1)
 STILL = AugmentConfig(crop=(64, 96), scale_probability=0.0, vertical_jitter_px=0.0, gain_range=(1, 1),
@@ -119,11 +120,26 @@ def test_training_resumes_from_its_checkpoint(tiny_capture_dir, tmp_path):
     cfg = dataclasses.replace(TRAIN_PRESETS["raft-tiny"], out=tmp_path / "run", data=(str(tiny_capture_dir.parent),),
                               steps=4, log_every=2, checkpoint_every=2, augment=STILL, threads=1, device="cpu")
     train(cfg, progress=False)
-    train(dataclasses.replace(cfg, steps=8), progress=False)
-    assert read_checkpoint(tmp_path / "run" / "checkpoint.pt")["step"] == 8
-    train(dataclasses.replace(cfg, steps=120), progress=False)  # past the first schedule's end (104)
-    assert read_checkpoint(tmp_path / "run" / "checkpoint.pt")["step"] == 120
-    assert [r["step"] for r in _log(tmp_path / "run" / "log.csv")][:4] == ["2", "4", "6", "8"]
+    # Resuming restores the weights, the optimiser's moments and the schedule exactly.
+    ckpt = read_checkpoint(tmp_path / "run" / "checkpoint.pt")
+    state = _build(cfg, torch.device("cpu"))
+    _resume(state, cfg, tmp_path / "run" / "checkpoint.pt")
+    assert state.step == 4
+    for k, v in state.model.state_dict().items():
+        assert torch.equal(v, ckpt["state_dict"][k]), k
+    moments = [s["exp_avg"] for s in state.optimizer.state_dict()["state"].values()]
+    assert len(moments) == len(ckpt["optimizer"]["state"]) and any(float(m.abs().sum()) > 0 for m in moments)
+    for a, b in zip(moments, (s["exp_avg"] for s in ckpt["optimizer"]["state"].values())):
+        assert torch.equal(a, b)
+    assert state.scheduler.get_last_lr() == [ckpt["scheduler"]["_last_lr"][0]]
+    # Moving the run folder or changing how it runs (threads, logging) does not stop it resuming.
+    (tmp_path / "run").rename(tmp_path / "moved")
+    cfg = dataclasses.replace(cfg, out=tmp_path / "moved", threads=2, log_every=1)
+    train(dataclasses.replace(cfg, steps=8, log_every=2), progress=False)
+    assert read_checkpoint(tmp_path / "moved" / "checkpoint.pt")["step"] == 8
+    train(dataclasses.replace(cfg, steps=120, log_every=2), progress=False)  # past the first schedule's end (104)
+    assert read_checkpoint(tmp_path / "moved" / "checkpoint.pt")["step"] == 120
+    assert [r["step"] for r in _log(tmp_path / "moved" / "log.csv")][:4] == ["2", "4", "6", "8"]
     with pytest.raises(MonobinoError, match="other settings"):
         train(dataclasses.replace(cfg, lr=1.0), progress=False)
 
@@ -140,3 +156,40 @@ def test_ddp_with_two_cpu_processes(tiny_capture_dir, tmp_path):
     assert read_checkpoint(tmp_path / "ddp" / "checkpoint.pt")["step"] == 6
     assert [r["step"] for r in _log(tmp_path / "ddp" / "log.csv")] == ["3", "6"]
     assert load_model(tmp_path / "ddp" / "model.pt") is not None
+
+
+def _ddp_gradients(rank: int, world: int, store: str, out: str) -> None:
+    import torch.distributed as dist
+    from torch.nn.parallel import DistributedDataParallel
+
+    from monobino.stereo.networks import RAFT_PRESETS, build_model
+
+    torch.set_num_threads(1)
+    dist.init_process_group("gloo", init_method=f"file://{store}", rank=rank, world_size=world)
+    torch.manual_seed(0)
+    model = build_model(RAFT_PRESETS["tiny"])
+    ddp = DistributedDataParallel(model)
+    g = torch.Generator().manual_seed(100 + rank)  # each rank its own data
+    left, right = torch.rand(1, 3, 32, 64, generator=g), torch.rand(1, 3, 32, 64, generator=g)
+    gt = torch.rand(1, 1, 32, 64, generator=g) * 8
+    loss, _ = sequence_loss(ddp(left, right), gt, torch.ones_like(gt, dtype=torch.bool))
+    loss.backward()
+    torch.save(torch.cat([p.grad.flatten() for p in model.parameters()]), f"{out}_{rank}.pt")
+    dist.destroy_process_group()
+
+
+def test_ddp_averages_gradients_so_every_rank_steps_alike(tmp_path):
+    import torch.multiprocessing as mp
+
+    mp.spawn(_ddp_gradients, args=(2, str(tmp_path / "store"), str(tmp_path / "grad")), nprocs=2, join=True)
+    g0, g1 = (torch.load(tmp_path / f"grad_{r}.pt") for r in (0, 1))
+    assert float(g0.abs().sum()) > 0
+    torch.testing.assert_close(g0, g1)  # averaged across ranks, though each saw other data
+
+
+def test_sequence_loss_ignores_gt_beyond_the_networks_range():
+    gt = torch.tensor([[[[10.0, 200.0]]]])
+    pred = torch.tensor([[[[11.0, 127.0]]]])
+    valid = torch.ones_like(gt, dtype=torch.bool)
+    assert float(sequence_loss([pred], gt, valid)[0]) == pytest.approx((1 + 73) / 2)
+    assert float(sequence_loss([pred], gt, valid, max_disparity=127.0)[0]) == pytest.approx(1.0)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,7 +16,8 @@ from tqdm import tqdm
 from monobino.errors import MonobinoError
 from monobino.evaluation.evaluate import EvaluationConfig
 from monobino.pipeline import PipelineConfig
-from monobino.simulate.modify import ModifyConfig
+from monobino.simulate.modified_right import ModifyConfig
+from monobino.simulate.render import SimConfig
 from monobino.spacetime.stereo import SpacetimeConfig
 from monobino.training.config import TRAIN_PRESETS
 
@@ -53,8 +55,8 @@ class SimulateArgs:
     """Rig preset: half (640×480) or full (the paper's 1280×960 prototype)."""
     rig: Path | None = None
     """A rig file to simulate instead of a preset."""
-    textured_fraction: float = 0.4
-    """Probability that a surface is textured rather than plain (0 = white walls only)."""
+    sim: Annotated[SimConfig, tyro.conf.arg(name="")] = field(default_factory=SimConfig)
+    """Scenes, photometry and noise (``--scene.textured-fraction 0`` for white walls only)."""
     sequence_frames: int = 0
     """Sequence mode: also render this many frames of each scene under a moving pattern, seen by both
     cameras, into CAPTURE/sequence/ (input of ``monobino spacetime``)."""
@@ -64,16 +66,14 @@ class SimulateArgs:
 class EvaluateArgs:
     """The paper's Tables 1 and 2 for every method on captures with ground truth, or on a public dataset."""
 
-    captures: tyro.conf.Positional[Path]
-    """A capture folder or a folder of capture folders, or a dataset as KIND:PATH (sceneflow, irs,
-    middlebury2005/2006/2014, kitti2012/2015, eth3d): passive pairs and speckle-modified pairs with
-    hints from degraded GT."""
+    captures: tyro.conf.Positional[str]
+    """A capture folder or a folder of capture folders (also as captures:PATH), or a dataset as
+    KIND:PATH (sceneflow, irs, middlebury2005/2006/2014, kitti2012/2015, eth3d): passive pairs and
+    speckle-modified pairs with hints from degraded GT."""
     out: Path | None = None
     """Where results.json, results.md and error maps go (default CAPTURES/evaluation)."""
-    methods: tuple[str, ...] = EvaluationConfig().methods
-    """Rows of the tables: method names (see ``run --method``) or network checkpoints (.pt)."""
-    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
-    """Stage settings."""
+    evaluation: Annotated[EvaluationConfig, tyro.conf.arg(name="")] = field(default_factory=EvaluationConfig)
+    """Methods (rows of the tables: names, see ``run --method``, or network checkpoints .pt) and settings."""
 
 
 @dataclass(frozen=True)
@@ -154,15 +154,15 @@ def cmd_run(args: RunArgs) -> None:
 def cmd_simulate(args: SimulateArgs) -> None:
     from monobino.io.capture import write_capture
     from monobino.rig import load_rig, preset
-    from monobino.simulate import SceneConfig, SimConfig, simulate_capture
+    from monobino.simulate import simulate_capture
     from monobino.simulate.render import render_reference
 
     if args.scenes < 1:
         raise MonobinoError(f"--scenes: must be >= 1, got {args.scenes}")
-    if not 0 <= args.textured_fraction <= 1:
-        raise MonobinoError(f"--textured-fraction: must be in [0, 1], got {args.textured_fraction}")
+    if not 0 <= args.sim.scene.textured_fraction <= 1:
+        raise MonobinoError(f"--scene.textured-fraction: must be in [0, 1], got {args.sim.scene.textured_fraction}")
     rig = load_rig(args.rig) if args.rig else preset(args.preset)
-    cfg = SimConfig(scene=SceneConfig(textured_fraction=args.textured_fraction))
+    cfg = args.sim
     if args.sequence_frames < 0:
         raise MonobinoError(f"--sequence-frames: must be >= 0, got {args.sequence_frames}")
     reference = render_reference(rig, cfg)
@@ -184,15 +184,16 @@ def cmd_evaluate(args: EvaluateArgs) -> None:
     from monobino.datasets import is_dataset_spec, open_dataset
     from monobino.evaluation.evaluate import evaluate_folder
 
-    config = EvaluationConfig(methods=tuple(args.methods), pipeline=args.pipeline)
-    if is_dataset_spec(str(args.captures)):
-        from monobino.evaluation.datasets import evaluate_dataset
+    config = args.evaluation
+    if is_dataset_spec(args.captures):
+        from monobino.evaluation.stereo_pairs import evaluate_dataset
 
-        out = args.out or (Path(str(args.captures).partition(":")[2]) / "evaluation")
-        _, md = evaluate_dataset(open_dataset(str(args.captures)), out, config)
+        out = args.out or (Path(args.captures.partition(":")[2]) / "evaluation")
+        _, md = evaluate_dataset(open_dataset(args.captures), out, config)
     else:
-        out = args.out or (args.captures / "evaluation")
-        _, md = evaluate_folder(args.captures, out, config)
+        root = Path(args.captures.removeprefix("captures:"))
+        out = args.out or (root / "evaluation")
+        _, md = evaluate_folder(root, out, config)
     print(md)
     print(f"wrote {out / 'results.json'} and {out / 'results.md'}")
 
@@ -201,7 +202,6 @@ def cmd_demo(args: DemoArgs) -> None:
     from monobino.evaluation.evaluate import evaluate_folder
     from monobino.io.capture import read_capture, write_capture
     from monobino.io.results import write_result
-    from monobino.pipeline import METHODS, run_pipeline
     from monobino.rig import preset
     from monobino.simulate import SceneConfig, SimConfig, simulate_capture
 
@@ -211,10 +211,19 @@ def cmd_demo(args: DemoArgs) -> None:
     print(f"simulating a weak-texture room (seed {args.seed}, {rig.image_size[0]}x{rig.image_size[1]}) ...")
     write_capture(simulate_capture(rig, args.seed, cfg), cap_dir)
     capture = read_capture(cap_dir)
-    for method in tqdm(METHODS, desc="methods", unit="method"):
-        res = run_pipeline(capture, method)
-        write_result(args.out / method, capture, res.disparity, res.depth_m, res.msl_depth_m, method)
-    _, md = evaluate_folder(cap_dir, args.out / "evaluation", EvaluationConfig(), progress=False)
+    config = EvaluationConfig()
+    bar = tqdm(total=len(config.methods), desc="methods", unit="method")
+
+    def write(res, projector: str) -> None:
+        # Every method runs once: its projector-on result is written as ``run`` would, then scored.
+        if projector == "on":
+            write_result(args.out / res.method, capture, res.disparity, res.depth_m, res.msl_depth_m, res.method)
+            bar.update(1)
+
+    # A fresh simulation: drop the cached sums, so that every method runs (and writes) once more.
+    shutil.rmtree(args.out / "evaluation" / "per_capture", ignore_errors=True)
+    _, md = evaluate_folder(cap_dir, args.out / "evaluation", config, progress=False, on_result=write)
+    bar.close()
     print(md)
     print(f"outputs in {args.out}/<method>/ (disparity.pfm, depth.png, cloud.ply, previews); table in {args.out}/evaluation/")
 
@@ -227,7 +236,7 @@ def cmd_train(args: TrainArgs) -> None:
 
 def cmd_modify(args: ModifyArgs) -> None:
     from monobino.datasets import open_dataset
-    from monobino.datasets.modify import modify_dataset
+    from monobino.datasets.modified_copy import modify_dataset
 
     n, skipped = modify_dataset(open_dataset(args.src), args.dst, args.seed, args.modify)
     print(f"{n} samples modified into {args.dst}" + (f", {skipped} skipped (see above)" if skipped else ""))

@@ -6,7 +6,7 @@ and depth aligned with the original RGB image``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
@@ -15,7 +15,8 @@ import numpy as np
 from monobino.errors import MonobinoError
 from monobino.io.capture import Capture
 from monobino.io.images import rgb_to_grey
-from monobino.reproject import depth_to_disparity, disparity_to_depth, ir_depth_to_rgb, sample_hints
+from monobino.reproject import (MIN_DEPTH_M, depth_to_disparity, disparity_range, disparity_to_depth, ir_depth_to_rgb,
+                                sample_hints)
 from monobino.rig import Rectification, rectification
 from monobino.stereo import GuidedSGMConfig, SGBMConfig, guided_sgm_disparity, sgbm_disparity
 from monobino.structured_light import MSLConfig, MSLResult, msl_depth
@@ -70,8 +71,9 @@ class PipelineConfig:
     """Share of the valid structured-light pixels used as hints (the paper: 10%)."""
     hint_seed: int = 0
     """Seed of the hint sampling."""
-    min_depth_m: float = 0.4
-    """Nearest depth the stereo matchers search; sets their disparity range."""
+    min_depth_m: float = MIN_DEPTH_M
+    """Nearest depth searched, metres: sets the stereo matchers' disparity range and the structured
+    light's shift range."""
     device: str = "auto"
     """Where networks run: ``auto`` (CUDA if available), ``cpu`` or ``cuda``."""
 
@@ -95,12 +97,13 @@ class DepthResult:
     rectification: Rectification
 
 
-def _num_disparities(rect: Rectification, min_depth_m: float) -> int:
-    return int(np.ceil(rect.baseline_m * rect.focal_px / min_depth_m / 16.0) * 16)
+def rig_disparity_range(rect: Rectification, min_depth_m: float = MIN_DEPTH_M) -> int:
+    """The stereo search range of a rig: disparities down to ``min_depth_m`` (eq. 2), a multiple of 16."""
+    return disparity_range(float(depth_to_disparity(min_depth_m, rect.baseline_m, rect.focal_px)))
 
 
 def msl_hints(ir: np.ndarray, capture: Capture, rect: Rectification, config: MSLConfig = MSLConfig(),
-              msl: MSLResult | None = None) -> tuple[np.ndarray, np.ndarray, MSLResult]:
+              msl: MSLResult | None = None, min_depth_m: float = MIN_DEPTH_M) -> tuple[np.ndarray, np.ndarray, MSLResult]:
     """Structured light on ``ir``, moved into the rectified RGB view: ``Z'_m`` and the dense hint
     disparity ``d'_m`` (before sparsification).
 
@@ -110,13 +113,14 @@ def msl_hints(ir: np.ndarray, capture: Capture, rect: Rectification, config: MSL
         rect: the rig's rectification.
         config: structured-light settings.
         msl: a result already computed for ``ir``.
+        min_depth_m: nearest depth searched, metres.
 
     Returns:
         ``z_rect`` (H, W) float32 metres and ``disparity`` (H, W) float32 pixels in the rectified
         left view (NaN = none), and the raw IR-frame result.
     """
     if msl is None:
-        msl = msl_depth(ir, capture.reference, capture.rig, config)
+        msl = msl_depth(ir, capture.reference, capture.rig, config, min_depth_m)
     z_rect = ir_depth_to_rgb(msl.depth_m, capture.rig, K_rect=rect.K, R_rect_from_rgb=rect.R_rect_from_rgb)
     return z_rect, depth_to_disparity(z_rect, rect.baseline_m, rect.focal_px), msl
 
@@ -143,9 +147,9 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
         return network_disparity(model, left, right, hints if guided else None, device)
     grey = rgb_to_grey(left)
     if method == "sgbm":
-        return sgbm_disparity(grey, right, replace(config.sgbm, num_disparities=num_disparities))
+        return sgbm_disparity(grey, right, num_disparities, config.sgbm)
     if method == "guided-sgm":
-        return guided_sgm_disparity(grey, right, hints, replace(config.sgm, num_disparities=num_disparities))
+        return guided_sgm_disparity(grey, right, num_disparities, hints, config.sgm)
     raise MonobinoError(f"--method: '{method}' is not a stereo matcher")
 
 
@@ -173,14 +177,14 @@ def run_pipeline(capture: Capture, method: str = METHODS[0], config: PipelineCon
             raise MonobinoError(f"{capture.name or 'capture'}: no ir_off.png (projector off) in this capture")
         ir = capture.ir_off
     rect = rectification(capture.rig)
-    z_rect, hint_dense, msl = msl_hints(ir, capture, rect, config.msl, msl)
+    z_rect, hint_dense, msl = msl_hints(ir, capture, rect, config.msl, msl, config.min_depth_m)
     if hints is None:
         hints = sample_hints(hint_dense, config.hint_fraction, config.hint_seed)
     if method == "msl":
         disp_rect = hint_dense
     else:
         disp_rect = match_rectified(method, rect.rectify_rgb(capture.rgb), rect.rectify_ir(ir), hints,
-                                           _num_disparities(rect, config.min_depth_m), config)
+                                    rig_disparity_range(rect, config.min_depth_m), config)
     depth_rect = disparity_to_depth(disp_rect, rect.baseline_m, rect.focal_px)
     return DepthResult(
         method=method,

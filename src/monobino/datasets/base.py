@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Iterator
 
@@ -15,11 +15,13 @@ from monobino.io.images import read_image, read_pfm, read_stored
 
 @dataclass(frozen=True)
 class StereoCalibration:
-    """Rectified-pair geometry where a dataset provides it: ``depth = baseline_m * focal_px / (d + doffs_px)``."""
+    """Rectified-pair geometry where a dataset provides it: ``depth = baseline_m * focal_px / (d + doffs_px)``;
+    ``num_disparities``: the search range the dataset declares for the pair, pixels (None: none)."""
 
     focal_px: float
     baseline_m: float
     doffs_px: float = 0.0
+    num_disparities: int | None = None
 
 
 @dataclass(eq=False)
@@ -27,7 +29,9 @@ class StereoSample:
     """One rectified pair.
 
     ``left`` (H, W, 3) and ``right`` (H, W, 3) or (H, W) float32 in [0, 1]; ``disparity`` (H, W) float32
-    GT of the left view in pixels, ``d = x_left - x_right``, NaN = unknown (``valid`` is its mask).
+    GT of the left view in pixels, ``d = x_left - x_right``, NaN = unknown (``valid`` is its mask);
+    ``num_disparities``: the disparity search range for the pair, pixels, from the calibration
+    where the dataset declares one, else the reader's default (never from the GT).
     """
 
     left: np.ndarray
@@ -35,6 +39,7 @@ class StereoSample:
     disparity: np.ndarray | None
     calibration: StereoCalibration | None = None
     name: str = ""
+    num_disparities: int = 192
 
     @property
     def valid(self) -> np.ndarray:
@@ -44,13 +49,14 @@ class StereoSample:
 
 @dataclass(frozen=True)
 class SampleFiles:
-    """Where one sample's files are."""
+    """Where one sample's files are. ``name`` is unique in its dataset: the left image's path
+    relative to the dataset root, without its suffix (e.g. ``trainingQ/Art/im0``)."""
 
-    name: str
     left: Path
     right: Path
     disparity: Path | None
     extra: tuple[Path, ...] = ()
+    name: str = ""
 
 
 class StereoDataset:
@@ -61,12 +67,16 @@ class StereoDataset:
     """
 
     kind = ""
+    num_disparities = 192
+    """Search range used when a pair's calibration declares none, pixels (192: the usual range for
+    KITTI and SceneFlow)."""
 
     def __init__(self, root: str | Path):
         self.root = Path(root)
         if not self.root.is_dir():
             raise MonobinoError(f"{self.root}: {self.kind} dataset folder does not exist")
-        self.files = sorted(self._find(self.root), key=lambda f: f.name)
+        self.files = sorted((replace(f, name=f.left.relative_to(self.root).with_suffix("").as_posix())
+                             for f in self._find(self.root)), key=lambda f: f.name)
         if not self.files:
             raise MonobinoError(f"{self.root}: no {self.kind} samples found (is this the dataset's root?)")
 
@@ -100,7 +110,13 @@ class StereoDataset:
             if disp.shape != left.shape[:2]:
                 raise MonobinoError(f"{f.disparity}: GT size {disp.shape[1]}x{disp.shape[0]} differs from "
                                     f"{f.left} {left.shape[1]}x{left.shape[0]}")
-        return StereoSample(left, right, disp, self._calibration(f), f.name)
+        calib = self._calibration(f)
+        return StereoSample(left, right, disp, calib, f.name, self._search_range(f, calib))
+
+    def _search_range(self, f: SampleFiles, calibration: StereoCalibration | None) -> int:
+        if calibration is not None and calibration.num_disparities:
+            return calibration.num_disparities
+        return self.num_disparities
 
     def samples(self, report=None) -> Iterator[StereoSample]:
         """Every readable sample in order; a broken one is reported (one line naming its file, by
@@ -144,23 +160,44 @@ def read_disparity_pfm(path: Path) -> np.ndarray:
     return np.where(np.isfinite(d), d, np.nan).astype(np.float32)
 
 
-def read_middlebury_calib(path: Path) -> StereoCalibration:
-    """``calib.txt`` of Middlebury 2014 / ETH3D: ``cam0=[f 0 cx; 0 f cy; 0 0 1]``, ``doffs``, ``baseline`` (mm)."""
+def read_calibration_fields(path: Path, separator: str, required: tuple[str, ...],
+                            optional: tuple[str, ...] = ()) -> dict[str, list[float]]:
+    """The numbers of a ``KEY<separator> numbers`` text file (Middlebury / ETH3D ``calib.txt`` with
+    ``=``, KITTI calibration with ``:``; brackets and semicolons are ignored) for the ``required``
+    keys and those of the ``optional`` keys that are present.
+
+    Raises:
+        MonobinoError: the file is missing, a key is missing, or a number is malformed or not finite.
+    """
     if not path.is_file():
         raise MonobinoError(f"{path}: file not found")
     fields = {}
     for line in path.read_text().splitlines():
-        key, sep, value = line.partition("=")
+        key, sep, value = line.partition(separator)
         if sep:
-            fields[key.strip()] = value.strip()
-    try:
-        cam0 = [float(x) for x in fields["cam0"].strip("[]").replace(";", " ").split()]
-        baseline_mm = float(fields["baseline"])
-        doffs = float(fields.get("doffs", 0.0))
-    except KeyError as e:
-        raise MonobinoError(f"{path}: missing field {e.args[0]!r}") from None
-    except ValueError:
-        raise MonobinoError(f"{path}: malformed number") from None
-    if len(cam0) != 9 or not all(np.isfinite(cam0 + [baseline_mm, doffs])):
-        raise MonobinoError(f"{path}: cam0 must be a 3x3 matrix of finite numbers")
-    return StereoCalibration(focal_px=cam0[0], baseline_m=baseline_mm / 1000.0, doffs_px=doffs)
+            fields[key.strip()] = value
+    out = {}
+    for key in required + tuple(k for k in optional if k in fields):
+        if key not in fields:
+            raise MonobinoError(f"{path}: missing field {key!r}")
+        try:
+            out[key] = [float(x) for x in fields[key].replace("[", " ").replace("]", " ").replace(";", " ").split()]
+        except ValueError:
+            raise MonobinoError(f"{path}: malformed number in {key!r}") from None
+        if not out[key] or not np.all(np.isfinite(out[key])):
+            raise MonobinoError(f"{path}: {key!r} must hold finite numbers")
+    return out
+
+
+def read_middlebury_calib(path: Path) -> StereoCalibration:
+    """``calib.txt`` of Middlebury 2014 / ETH3D: ``cam0=[f 0 cx; 0 f cy; 0 0 1]``, ``doffs``, ``baseline``
+    (mm) and ``ndisp`` (the declared search range; ETH3D writes the image width there, which
+    declares none)."""
+    fields = read_calibration_fields(path, "=", ("cam0", "baseline"), ("doffs", "ndisp", "width"))
+    if len(fields["cam0"]) != 9:
+        raise MonobinoError(f"{path}: cam0 must be a 3x3 matrix")
+    ndisp = int(fields.get("ndisp", [0])[0])
+    width = int(fields["width"][0]) if "width" in fields else None
+    declared = ndisp if ndisp > 0 and (width is None or ndisp < width) else None
+    return StereoCalibration(focal_px=fields["cam0"][0], baseline_m=fields["baseline"][0] / 1000.0,
+                             doffs_px=fields.get("doffs", [0.0])[0], num_disparities=declared)

@@ -6,8 +6,7 @@ from pathlib import Path
 
 from monobino.datasets.base import SampleFiles, StereoCalibration, StereoDataset, StereoSample
 from monobino.errors import MonobinoError
-from monobino.evaluation.evaluate import find_captures
-from monobino.io.capture import read_capture
+from monobino.io.capture import find_captures, read_capture
 from monobino.rig import rectification
 
 
@@ -23,7 +22,7 @@ class CaptureDataset(StereoDataset):
         super().__init__(root)
 
     def _find(self, root: Path) -> list[SampleFiles]:
-        return [SampleFiles(name=f.name, left=f / "rgb.png", right=f / "ir.png", disparity=f / "gt" / "disparity.pfm")
+        return [SampleFiles(left=f / "rgb.png", right=f / "ir.png", disparity=f / "gt" / "disparity.pfm")
                 for f in find_captures(root)]
 
     def load(self, i: int) -> StereoSample:

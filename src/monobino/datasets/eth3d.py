@@ -22,6 +22,8 @@ class ETH3DDataset(StereoDataset):
     """
 
     kind = "ETH3D"
+    num_disparities = 64
+    """ETH3D's low-resolution two-view pairs have small disparities; its ``calib.txt`` declares none."""
 
     def __init__(self, root: str | Path, gt_root: str | Path | None = None, non_occluded: bool = False):
         self.gt_root = Path(gt_root) if gt_root is not None else None
@@ -33,7 +35,7 @@ class ETH3DDataset(StereoDataset):
         for im0 in root.rglob("im0.png"):
             gt_dir = (self.gt_root or root) / im0.parent.relative_to(root)
             disp = gt_dir / "disp0GT.pfm"
-            out.append(SampleFiles(name=im0.parent.name, left=im0, right=im0.with_name("im1.png"),
+            out.append(SampleFiles(left=im0, right=im0.with_name("im1.png"),
                                    disparity=disp if disp.exists() else None,
                                    extra=(im0.with_name("calib.txt"), gt_dir / "mask0nocc.png")))
         return out

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from monobino.datasets.base import SampleFiles, StereoCalibration, StereoDataset, read_disparity_png
+from monobino.datasets.base import (SampleFiles, StereoCalibration, StereoDataset, read_calibration_fields,
+                                    read_disparity_png)
 from monobino.errors import MonobinoError
 
 LAYOUTS = {
@@ -18,17 +19,10 @@ LAYOUTS = {
 
 def read_kitti_calib(path: Path, keys: tuple[str, str]) -> StereoCalibration:
     """Focal length and baseline from the left / right 3×4 projection matrices of a KITTI calibration file."""
-    rows = {}
-    for line in path.read_text().splitlines():
-        key, sep, value = line.partition(":")
-        if sep:
-            rows[key.strip()] = value.split()
-    try:
-        p_left, p_right = (np.array([float(x) for x in rows[k]]).reshape(3, 4) for k in keys)
-    except KeyError as e:
-        raise MonobinoError(f"{path}: missing {e.args[0]}") from None
-    except ValueError:
-        raise MonobinoError(f"{path}: malformed projection matrix") from None
+    fields = read_calibration_fields(path, ":", keys)
+    if any(len(fields[k]) != 12 for k in keys):
+        raise MonobinoError(f"{path}: malformed projection matrix")
+    p_left, p_right = (np.array(fields[k]).reshape(3, 4) for k in keys)
     f = p_left[0, 0]
     return StereoCalibration(focal_px=float(f), baseline_m=float((p_left[0, 3] - p_right[0, 3]) / f))
 
@@ -53,7 +47,7 @@ class KITTIDataset(StereoDataset):
         out = []
         for left in (root / left_dir).glob("*_10.png"):
             calib = root / calib_dir / f"{left.stem[:-3]}.txt"
-            out.append(SampleFiles(name=left.stem, left=left, right=root / right_dir / left.name,
+            out.append(SampleFiles(left=left, right=root / right_dir / left.name,
                                    disparity=root / disp_dir / left.name, extra=(calib,)))
         return out
 

@@ -16,13 +16,14 @@ SIZE_SCALE = {"full": 1.0, "half": 2.0, "third": 3.0}
 """2005 / 2006: ``disp1.png`` holds ``disparity × factor`` of the image size it comes with."""
 
 
-def _size_of(path: Path, width: int) -> str:
+def _size_of(path: Path) -> str:
     for part in reversed(path.parts):
         low = part.lower()
         for size in ("third", "half", "full"):
             if low.startswith(size):
                 return size
     # Full-size 2005/2006 images are 1240–1396 px wide, half 620–698, third 413–465.
+    width = read_image(path).shape[1]
     return "full" if width > 1000 else "half" if width > 550 else "third"
 
 
@@ -43,12 +44,18 @@ class Middlebury2006Dataset(StereoDataset):
         super().__init__(root)
 
     def _find(self, root: Path) -> list[SampleFiles]:
-        return [SampleFiles(name=v.parent.name, left=v, right=v.with_name("view5.png"), disparity=v.with_name("disp1.png"))
+        return [SampleFiles(left=v, right=v.with_name("view5.png"), disparity=v.with_name("disp1.png"))
                 for v in root.rglob("view1.png")]
 
+    def _size(self, f: SampleFiles) -> str:
+        return self.size or _size_of(f.left)
+
     def _disparity(self, f: SampleFiles) -> np.ndarray:
-        size = self.size or _size_of(f.left, read_image(f.left).shape[1])
-        return read_disparity_png(f.disparity, SIZE_SCALE[size])
+        return read_disparity_png(f.disparity, SIZE_SCALE[self._size(f)])
+
+    def _search_range(self, f: SampleFiles, calibration: StereoCalibration | None) -> int:
+        # 8-bit disp1.png bounds the disparities of full-size images to 255 px: 256 / scale.
+        return int(np.ceil(256 / SIZE_SCALE[self._size(f)] / 16) * 16)
 
 
 class Middlebury2014Dataset(StereoDataset):
@@ -57,7 +64,7 @@ class Middlebury2014Dataset(StereoDataset):
     kind = "Middlebury 2014"
 
     def _find(self, root: Path) -> list[SampleFiles]:
-        return [SampleFiles(name=p.parent.name, left=p, right=p.with_name("im1.png"), disparity=p.with_name("disp0.pfm"),
+        return [SampleFiles(left=p, right=p.with_name("im1.png"), disparity=p.with_name("disp0.pfm"),
                             extra=(p.with_name("calib.txt"),)) for p in root.rglob("im0.png")]
 
     def _disparity(self, f: SampleFiles) -> np.ndarray:

@@ -31,7 +31,7 @@ class SceneFlowDataset(StereoDataset):
         out = []
         for left in base.rglob("left/*.png"):
             rel = left.relative_to(frames)
-            out.append(SampleFiles(name=str(rel.with_suffix("")).replace("/", "_"), left=left,
+            out.append(SampleFiles(left=left,
                                    right=left.parent.parent / "right" / left.name,
                                    disparity=(root / "disparity" / rel).with_suffix(".pfm")))
         return out

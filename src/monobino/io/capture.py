@@ -1,4 +1,4 @@
-"""The capture folder: what ``run`` reads and the simulator writes (DESIGN.md, "The capture format")."""
+"""The capture folder: what ``run`` reads and the simulator writes (the README's "capture" layout)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from monobino.errors import MonobinoError, check_same_size
-from monobino.io.atomic import atomic_output_dir
+from monobino.atomic import atomic_output_dir
 from monobino.io.images import read_depth_png, read_image, read_pfm, write_depth_png, write_image, write_pfm
 from monobino.rig import Rig, load_rig, save_rig
 
@@ -49,6 +49,19 @@ class Capture:
 
 def _optional_mask(path: Path) -> np.ndarray | None:
     return read_image(path) > 0.5 if path.exists() else None
+
+
+def find_captures(root: Path) -> list[Path]:
+    """Capture folders under ``root`` (``root`` itself if it is one), sorted."""
+    root = Path(root)
+    if not root.is_dir():
+        raise MonobinoError(f"{root}: folder does not exist")
+    if (root / "rig.yaml").exists():
+        return [root]
+    found = sorted(p.parent for p in root.glob("*/rig.yaml"))
+    if not found:
+        raise MonobinoError(f"{root}: no capture folders (folders with a rig.yaml) found")
+    return found
 
 
 def read_capture(folder: str | Path) -> Capture:

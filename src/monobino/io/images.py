@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from monobino.errors import MonobinoError
-from monobino.io.atomic import atomic_write_bytes
+from monobino.atomic import atomic_write_bytes
 
-# A truncated file is reported once, by us, as a one-line error: keep OpenCV's decoder warnings quiet.
+# A truncated file is reported once, by us, as a one-line error: keep OpenCV's decoder messages quiet.
 if hasattr(cv2, "setLogLevel"):
-    cv2.setLogLevel(2)  # 2 = errors only
+    cv2.setLogLevel(1)  # 1 = fatal only
 
 
 def read_stored(path: str | Path) -> np.ndarray:
@@ -61,11 +60,15 @@ def read_image(path: str | Path, grey: bool = False) -> np.ndarray:
     return out
 
 
+BT601_WEIGHTS = np.array([0.299, 0.587, 0.114])
+"""Luma weights of R, G, B (ITU-R BT.601, as OpenCV's ``COLOR_RGB2GRAY``)."""
+
+
 def rgb_to_grey(rgb: np.ndarray) -> np.ndarray:
-    """(H, W, 3) RGB → (H, W) grey, same dtype and range (BT.601)."""
+    """(H, W, 3) RGB → (H, W) grey, same dtype and range (BT.601); an (H, W) image is returned as is."""
     if rgb.ndim == 2:
         return rgb
-    return (rgb[..., 0] * 0.299 + rgb[..., 1] * 0.587 + rgb[..., 2] * 0.114).astype(rgb.dtype)
+    return (rgb @ BT601_WEIGHTS.astype(rgb.dtype)).astype(rgb.dtype)
 
 
 def _encode_png(img: np.ndarray, path: Path) -> bytes:
@@ -108,35 +111,30 @@ def read_depth_png(path: str | Path) -> np.ndarray:
 
 
 def write_pfm(path: str | Path, data: np.ndarray) -> None:
-    """Write a (H, W) float map as little-endian PFM (rows stored bottom to top), atomically."""
+    """Write a (H, W) float map as little-endian PFM (OpenCV's encoder), atomically."""
     path = Path(path)
-    a = np.asarray(data, dtype="<f4")
+    a = np.ascontiguousarray(data, dtype=np.float32)
     if a.ndim != 2:
         raise ValueError(f"{path}: write_pfm takes (H, W), got {a.shape}")
-    header = f"Pf\n{a.shape[1]} {a.shape[0]}\n-1.0\n".encode()
-    atomic_write_bytes(path, header + np.ascontiguousarray(a[::-1]).tobytes())
+    ok, buf = cv2.imencode(".pfm", a)
+    if not ok:
+        raise OSError(f"{path}: PFM encoding failed")
+    atomic_write_bytes(path, buf.tobytes())
 
 
 def read_pfm(path: str | Path) -> np.ndarray:
-    """Read a PFM file ('Pf' grey or 'PF' colour, first channel kept) → (H, W) float32, top row first.
+    """Read a PFM file ('Pf' grey or 'PF' colour, the file's first channel kept) → (H, W) float32,
+    top row first (OpenCV's decoder: either byte order).
 
     Raises:
-        MonobinoError: missing file, wrong header, or truncated data.
+        MonobinoError: missing file, not a PFM file, or truncated data.
     """
     path = Path(path)
     if not path.is_file():
         raise MonobinoError(f"{path}: file not found")
-    raw = path.read_bytes()
-    m = re.match(rb"(P[Ff])\s+(\d+)\s+(\d+)\s+([-+0-9.eE]+)\s", raw)
-    if not m:
-        raise MonobinoError(f"{path}: not a PFM file (bad header)")
-    channels = 3 if m.group(1) == b"PF" else 1
-    w, h = int(m.group(2)), int(m.group(3))
-    scale = float(m.group(4))
-    dtype = "<f4" if scale < 0 else ">f4"
-    body = raw[m.end():]
-    n = w * h * channels
-    if len(body) < 4 * n:
-        raise MonobinoError(f"{path}: truncated PFM ({len(body)} bytes of data, expected {4 * n})")
-    a = np.frombuffer(body[: 4 * n], dtype=dtype).reshape(h, w, channels)[..., 0]
-    return np.ascontiguousarray(a[::-1]).astype(np.float32)
+    raw = np.fromfile(path, dtype=np.uint8)
+    img = cv2.imdecode(raw, cv2.IMREAD_UNCHANGED) if raw[:2].tobytes() in (b"Pf", b"PF") else None
+    if img is None or img.dtype != np.float32:
+        raise MonobinoError(f"{path}: not a PFM file, or truncated")
+    # OpenCV returns colour as B, G, R: the file's first channel (R) is the last.
+    return np.ascontiguousarray(img[..., -1] if img.ndim == 3 else img)

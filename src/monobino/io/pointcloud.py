@@ -4,26 +4,35 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 
-from monobino.io.atomic import atomic_write_bytes
+from monobino.atomic import atomic_write_bytes
 from monobino.rig.camera import PinholeCamera
 
 
 def depth_to_points(depth_m: np.ndarray, camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
-    """Back-project a z-depth map through ``camera`` (distortion ignored: pass an undistorted map).
+    """Back-project a z-depth map aligned with ``camera``'s (distorted) image into its frame.
 
     Args:
-        depth_m: (H, W) float, metres, z-depth; NaN or <= 0 = none.
-        camera: the camera the map is aligned with.
+        depth_m: (H, W) float, metres, z-depth on the camera's own pixel grid; NaN or <= 0 = none.
+        camera: the camera the map is aligned with; its lens distortion is undone per pixel.
 
     Returns:
-        points: (N, 3) float32 metres in the camera frame; index: (N,) flat pixel indices.
+        points: (N, 3) float32 metres in the camera frame; valid: (H, W) bool, the pixels they come from
+        (row-major order, so ``image[valid]`` gives their colours).
     """
-    rays = camera.pixel_rays().reshape(-1, 3)
-    z = depth_m.reshape(-1)
-    idx = np.flatnonzero(np.isfinite(z) & (z > 0))
-    return (rays[idx] * z[idx, None]).astype(np.float32), idx
+    h, w = depth_m.shape
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    if camera.has_distortion:
+        pts = np.stack([u.ravel(), v.ravel()], -1)[:, None, :]
+        xy = cv2.undistortPoints(pts, camera.K, camera.D).reshape(h, w, 2)
+        x, y = xy[..., 0], xy[..., 1]
+    else:
+        x, y = (u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy
+    valid = np.isfinite(depth_m) & (depth_m > 0)
+    z = depth_m[valid]
+    return np.stack([x[valid] * z, y[valid] * z, z], -1).astype(np.float32), valid
 
 
 def write_ply(path: str | Path, points: np.ndarray, colors: np.ndarray | None = None) -> None:

@@ -4,31 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from monobino.io.atomic import atomic_output_dir
+from monobino.atomic import atomic_output_dir
 from monobino.io.capture import Capture
 from monobino.io.images import write_depth_png, write_image, write_pfm
-from monobino.io.pointcloud import write_ply
+from monobino.io.pointcloud import depth_to_points, write_ply
 from monobino.io.preview import colorize, error_map
-
-
-def cloud_points(depth_m: np.ndarray, capture: Capture) -> tuple[np.ndarray, np.ndarray]:
-    """Points (N, 3) float32, metres, RGB frame, and their colours (N, 3) from the RGB image."""
-    cam = capture.rig.rgb
-    h, w = depth_m.shape
-    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
-    if cam.has_distortion:
-        pts = np.stack([u.ravel(), v.ravel()], -1)[:, None, :]
-        xy = cv2.undistortPoints(pts, cam.K, cam.D).reshape(h, w, 2)
-        x, y = xy[..., 0], xy[..., 1]
-    else:
-        x, y = (u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy
-    ok = np.isfinite(depth_m) & (depth_m > 0)
-    z = depth_m[ok]
-    points = np.stack([x[ok] * z, y[ok] * z, z], -1).astype(np.float32)
-    return points, capture.rgb[ok]
 
 
 def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m: np.ndarray,
@@ -53,8 +35,8 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
         zlo, zhi = (np.percentile(z, [1, 99]) if z.size else (0.3, 5.0))
         write_image(stage / "depth_preview.png", colorize(depth_m, zlo, zhi))
         write_image(stage / "msl_depth_preview.png", colorize(msl_depth_m, zlo, zhi))
-        points, colors = cloud_points(depth_m, capture)
-        write_ply(stage / "cloud.ply", points, colors)
+        points, valid = depth_to_points(depth_m, capture.rig.rgb)
+        write_ply(stage / "cloud.ply", points, capture.rgb[valid])
         if gt is not None:
             write_image(stage / "error.png", error_map(disparity, gt))
         (stage / "method.txt").write_text(method + "\n")

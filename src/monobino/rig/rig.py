@@ -100,7 +100,8 @@ class Rig:
 
     @property
     def is_rectified(self) -> bool:
-        """True if the pair needs no rectification: same intrinsics, no distortion, pure x offset."""
+        """True if the pair needs no resampling: same intrinsics, no distortion, a pure x offset (the
+        IR camera on either side; see :class:`~monobino.rig.rectify.Rectification` for the left case)."""
         T = self.T_ir_from_rgb
         same_k = np.allclose(self.rgb.K, self.ir.K, atol=1e-6)
         return bool(
@@ -110,7 +111,6 @@ class Rig:
             and np.allclose(T[:3, :3], np.eye(3), atol=1e-9)
             and abs(T[1, 3]) < 1e-9
             and abs(T[2, 3]) < 1e-9
-            and T[0, 3] < 0
         )
 
     def scaled(self, s: float) -> Rig:

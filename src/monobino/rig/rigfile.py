@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from monobino.atomic import atomic_write_text
 from monobino.errors import MonobinoError
 from monobino.rig.camera import PinholeCamera
 from monobino.rig.rig import Projector, Rig
@@ -181,6 +182,4 @@ def load_rig(path: str | Path) -> Rig:
 
 def save_rig(rig: Rig, path: str | Path) -> None:
     """Write ``rig`` as a rig file (atomically)."""
-    from monobino.io.atomic import atomic_write_text
-
     atomic_write_text(Path(path), yaml.safe_dump(rig_to_dict(rig), sort_keys=False, default_flow_style=None))

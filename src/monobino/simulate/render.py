@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import cv2
-import numba as nb
 import numpy as np
 
 from monobino.errors import MonobinoError
@@ -13,6 +11,8 @@ from monobino.io.capture import Capture, GroundTruth
 from monobino.rig import Rig, rectification
 from monobino.rig.rig import transform_points
 from monobino.simulate.pattern import DotPattern, make_pattern
+from monobino.simulate.sensor import camera_noise
+from monobino.simulate.speckles import render_dots
 from monobino.simulate.scene import Material, Rect, Scene, SceneConfig, random_scene
 
 
@@ -38,25 +38,6 @@ class SimConfig:
     """Seed of the projector's dot pattern (a device constant, the same for every scene)."""
 
 
-@nb.njit(cache=True)
-def _splat(img, u, v, amp, sigma):
-    h, w = img.shape
-    rad = int(np.ceil(3 * sigma))
-    inv = 1.0 / (2 * sigma * sigma)
-    for i in range(len(u)):
-        cu, cv_ = u[i], v[i]
-        iu, iv = int(np.rint(cu)), int(np.rint(cv_))
-        for y in range(max(0, iv - rad), min(h, iv + rad + 1)):
-            dy = y - cv_
-            for x in range(max(0, iu - rad), min(w, iu + rad + 1)):
-                dx = x - cu
-                img[y, x] += amp[i] * np.exp(-(dx * dx + dy * dy) * inv)
-
-
-def _scale(rig: Rig) -> float:
-    return rig.ir.width / 1280.0
-
-
 def _shade(scene: Scene, p: np.ndarray, normal: np.ndarray) -> np.ndarray:
     to_light = scene.light_position - p
     dist = np.linalg.norm(to_light, axis=1)
@@ -79,57 +60,6 @@ def _cast(scene: Scene, rig: Rig, view: str):
     return t, p, normal, rgb, ir
 
 
-def _dot_hits(scene: Scene, rig: Rig, pattern: DotPattern) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Where the projector's dots land: first surface hit from the projector (so projector shadows
-    fall out), irradiance ∝ cos(incidence) / distance². Returns points (N, 3) in the RGB frame,
-    amplitudes (N,) and a hit mask (N,)."""
-    T_rgb_from_proj = rig.T_rgb_from_ir @ rig.T_ir_from_projector
-    d_proj = np.column_stack([pattern.xy, np.ones(len(pattern.xy))])
-    dirs = d_proj @ T_rgb_from_proj[:3, :3].T
-    origin = T_rgb_from_proj[:3, 3]
-    t, normal, _, albedo_ir = scene.intersect(origin, dirs)
-    hit = np.isfinite(t)
-    dn = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
-    p = origin + np.where(hit, t, 0)[:, None] * dirs
-    dist = np.linalg.norm(p - origin, axis=1)
-    cos = np.abs(np.einsum("ij,ij->i", normal, dn))
-    amp = rig.projector.power * albedo_ir * cos * (rig.reference_distance_m / np.maximum(dist, 1e-3)) ** 2 * pattern.gain
-    return p, amp, hit
-
-
-def _splat_dots(rig: Rig, hits: tuple[np.ndarray, np.ndarray, np.ndarray], depth_view: np.ndarray,
-                view: str = "ir") -> np.ndarray:
-    """The dots as the ``view`` camera ('ir' or 'rgb') sees them, those hidden from it removed
-    (``depth_view``: that camera's z-depth, inf = nothing)."""
-    p, amp, hit = hits
-    cam = rig.ir if view == "ir" else rig.rgb
-    u, v, z = cam.project(transform_points(rig.T_ir_from_rgb, p) if view == "ir" else p)
-    h, w = depth_view.shape
-    iu, iv = np.rint(np.nan_to_num(u, nan=-1)).astype(int), np.rint(np.nan_to_num(v, nan=-1)).astype(int)
-    inside = hit & (z > 0) & (iu >= 0) & (iu < w) & (iv >= 0) & (iv < h)
-    seen = np.zeros_like(inside)
-    zi = depth_view[iv[inside], iu[inside]]
-    seen[inside] = z[inside] <= zi * 1.01 + 0.002
-    img = np.zeros((h, w), np.float64)
-    _splat(img, u[seen], v[seen], amp[seen], rig.projector.dot_sigma_px * _scale(rig))
-    return img
-
-
-def _render_dots(scene: Scene, rig: Rig, pattern: DotPattern, depth_view: np.ndarray, view: str = "ir") -> np.ndarray:
-    """The projector's dots as the ``view`` camera sees them (:func:`_dot_hits`, :func:`_splat_dots`)."""
-    return _splat_dots(rig, _dot_hits(scene, rig, pattern), depth_view, view)
-
-
-def _camera_noise(img: np.ndarray, cfg: SimConfig, rng: np.random.Generator, rig: Rig, noise_scale: float = 1.0) -> np.ndarray:
-    """Optical blur, shot and read noise, 8-bit quantisation → float32 in [0, 1]."""
-    s = cfg.blur_sigma_px * _scale(rig)
-    if s > 0.05:
-        img = cv2.GaussianBlur(img, (0, 0), s)
-    var = cfg.shot_noise * np.clip(img, 0, None) + cfg.read_noise**2
-    img = img + rng.standard_normal(img.shape) * np.sqrt(var) * noise_scale
-    return (np.clip(np.rint(img * 255), 0, 255) / 255).astype(np.float32)
-
-
 def render_reference(rig: Rig, cfg: SimConfig = SimConfig(), pattern: DotPattern | None = None) -> np.ndarray:
     """The reference image: the pattern on a white wall at ``Z_ref``, perpendicular to the IR axis.
 
@@ -143,9 +73,9 @@ def render_reference(rig: Rig, cfg: SimConfig = SimConfig(), pattern: DotPattern
     scene = Scene([wall], ambient=1.0)
     t_ir, *_ = _cast(scene, rig, "ir")
     depth_ir = t_ir.reshape(rig.ir.height, rig.ir.width)
-    img = cfg.reference_ambient + _render_dots(scene, rig, pattern, depth_ir)
+    img = cfg.reference_ambient + render_dots(scene, rig, pattern, depth_ir)
     # A reference image is averaged over many frames when a device is calibrated: less noise.
-    return _camera_noise(img, cfg, np.random.default_rng(cfg.pattern_seed), rig, noise_scale=0.25)
+    return camera_noise(img, cfg, np.random.default_rng(cfg.pattern_seed), rig, noise_scale=0.25)
 
 
 def _disparity(z: np.ndarray, points_cam: np.ndarray, R_rect: np.ndarray, f: float, b: float) -> np.ndarray:
@@ -203,7 +133,7 @@ def scene_views(scene: Scene, rig: Rig, cfg: SimConfig = SimConfig()) -> SceneVi
 
 
 def simulate_capture(rig: Rig, seed: int, cfg: SimConfig = SimConfig(), scene: Scene | None = None,
-                     reference: np.ndarray | None = None) -> Capture:
+                     reference: np.ndarray | None = None, views: SceneViews | None = None) -> Capture:
     """Render one capture (RGB, IR on/off, reference, ground truth) of a random room or of ``scene``.
 
     Args:
@@ -211,17 +141,18 @@ def simulate_capture(rig: Rig, seed: int, cfg: SimConfig = SimConfig(), scene: S
         seed: scene and noise seed.
         scene: render this scene instead of a random one.
         reference: a reference image already rendered for this rig (saves time over many scenes).
+        views: :func:`scene_views` of ``scene`` already cast for this rig (saves the ray casting).
     """
     if rig.rgb.has_distortion or rig.ir.has_distortion:
         raise MonobinoError("simulate: rigs with lens distortion are not supported by the simulator")
     rng = np.random.default_rng(seed + 1_000_003)
     scene = random_scene(seed, cfg.scene) if scene is None else scene
     pattern = make_pattern(rig, cfg.pattern_seed)
-    v = scene_views(scene, rig, cfg)
-    rgb = np.stack([_camera_noise(np.ascontiguousarray(v.rgb_linear[..., c]), cfg, rng, rig) for c in range(3)], -1)
-    dots = _render_dots(scene, rig, pattern, np.nan_to_num(v.depth_ir, nan=np.inf))
-    ir_on = _camera_noise(np.clip(v.ambient_ir + dots, 0, None) ** cfg.ir_gamma, cfg, rng, rig)
-    ir_off = _camera_noise(v.ambient_ir ** cfg.ir_gamma, cfg, rng, rig)
+    v = scene_views(scene, rig, cfg) if views is None else views
+    rgb = np.stack([camera_noise(np.ascontiguousarray(v.rgb_linear[..., c]), cfg, rng, rig) for c in range(3)], -1)
+    dots = render_dots(scene, rig, pattern, np.nan_to_num(v.depth_ir, nan=np.inf))
+    ir_on = camera_noise(np.clip(v.ambient_ir + dots, 0, None) ** cfg.ir_gamma, cfg, rng, rig)
+    ir_off = camera_noise(v.ambient_ir ** cfg.ir_gamma, cfg, rng, rig)
     if reference is None:
         reference = render_reference(rig, cfg, pattern)
     return Capture(rgb, ir_on, reference, rig, ir_off, _ground_truth(v, rig), name=f"scene_{seed:05d}")

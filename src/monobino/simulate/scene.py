@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from monobino.io.images import BT601_WEIGHTS
+
 _NO_HIT = np.inf
 
 
@@ -47,8 +49,8 @@ class Material:
             s /= max(1, len(self.phases))
             mod = 0.65 + 0.35 * np.tanh(2.0 * s)
             rgb = self.base_rgb[None, :] * mod[:, None]
-        lum = rgb @ np.array([0.299, 0.587, 0.114])
-        base_lum = float(self.base_rgb @ np.array([0.299, 0.587, 0.114])) + 1e-6
+        lum = rgb @ BT601_WEIGHTS
+        base_lum = float(self.base_rgb @ BT601_WEIGHTS) + 1e-6
         # NIR reflectance follows the texture but with its own level (photometric asymmetry).
         ir = np.clip(self.ir_base * (0.4 + 0.6 * lum / base_lum), 0, 1)
         return np.clip(rgb, 0, 1), ir

@@ -10,11 +10,13 @@ import numpy as np
 from tqdm import tqdm
 
 from monobino.errors import MonobinoError
-from monobino.io.atomic import atomic_output_dir
+from monobino.atomic import atomic_output_dir
 from monobino.io.capture import Capture, read_capture, write_capture
-from monobino.io.images import read_image, write_image
+from monobino.io.images import read_image, rgb_to_grey, write_image
 from monobino.simulate.pattern import DotPattern, make_pattern
-from monobino.simulate.render import SimConfig, _camera_noise, _dot_hits, _splat_dots, scene_views, simulate_capture
+from monobino.simulate.render import SimConfig, scene_views, simulate_capture
+from monobino.simulate.sensor import camera_noise
+from monobino.simulate.speckles import dot_hits, splat_dots
 from monobino.simulate.scene import random_scene
 
 SEQUENCE_DIR = "sequence"
@@ -48,21 +50,21 @@ def simulate_sequence(rig, seed: int, n_frames: int, cfg: SimConfig = SimConfig(
     """
     if n_frames < 1:
         raise MonobinoError(f"--sequence-frames: must be >= 1, got {n_frames}")
-    capture = simulate_capture(rig, seed, cfg)
     scene = random_scene(seed, cfg.scene)
     v = scene_views(scene, rig, cfg)
+    capture = simulate_capture(rig, seed, cfg, scene=scene, views=v)
     base = make_pattern(rig, cfg.pattern_seed)
     rng = np.random.default_rng(seed + 7_000_001)
-    grey = v.rgb_linear @ np.array([0.299, 0.587, 0.114])
+    grey = rgb_to_grey(v.rgb_linear)
     depth_rgb = np.nan_to_num(v.depth_rgb, nan=np.inf)
     depth_ir = np.nan_to_num(v.depth_ir, nan=np.inf)
     shift = 2 * rig.projector.field_scale * rig.ir.width / 2 / rig.ir.fx / rig.projector.tiles[0] / 2
     left, right = [], []
     for _ in tqdm(range(n_frames), desc="frames", unit="frame", disable=not progress):
-        hits = _dot_hits(scene, rig, moved_pattern(base, rng, shift, np.deg2rad(2.0)))
-        left.append(_camera_noise(grey * cfg.ir_ambient + _splat_dots(rig, hits, depth_rgb, "rgb"), cfg, rng, rig))
-        dots = _splat_dots(rig, hits, depth_ir, "ir")
-        right.append(_camera_noise(np.clip(v.ambient_ir + dots, 0, None) ** cfg.ir_gamma, cfg, rng, rig))
+        hits = dot_hits(scene, rig, moved_pattern(base, rng, shift, np.deg2rad(2.0)))
+        left.append(camera_noise(grey * cfg.ir_ambient + splat_dots(rig, hits, depth_rgb, "rgb"), cfg, rng, rig))
+        dots = splat_dots(rig, hits, depth_ir, "ir")
+        right.append(camera_noise(np.clip(v.ambient_ir + dots, 0, None) ** cfg.ir_gamma, cfg, rng, rig))
     return Sequence(np.stack(left), np.stack(right), capture)
 
 

@@ -9,17 +9,14 @@ from pathlib import Path
 import numpy as np
 
 from monobino.evaluation.metrics import disparity_metrics
-from monobino.io.atomic import atomic_output_dir, atomic_write_text
+from monobino.atomic import atomic_output_dir, atomic_write_text
 from monobino.io.images import write_depth_png, write_image, write_pfm
 from monobino.io.preview import colorize, error_map
+from monobino.pipeline import rig_disparity_range
 from monobino.reproject import disparity_to_depth
 from monobino.rig import rectification
 from monobino.simulate.sequence import read_sequence
 from monobino.spacetime.stereo import SpacetimeConfig, spacetime_disparity
-
-NEAREST_M = 0.4
-"""Nearest depth searched when ``num_disparities`` is 0 (from the rig)."""
-
 
 def run_spacetime(capture_dir: Path, out: Path, frames: int | None = None, cfg: SpacetimeConfig = SpacetimeConfig(),
                   write_gt: bool = False) -> str:
@@ -33,7 +30,7 @@ def run_spacetime(capture_dir: Path, out: Path, frames: int | None = None, cfg: 
     rig = seq.capture.rig
     rect = rectification(rig)
     if cfg.num_disparities == 0:
-        cfg = replace(cfg, num_disparities=int(np.ceil(rect.focal_px * rect.baseline_m / NEAREST_M)) + 1)
+        cfg = replace(cfg, num_disparities=rig_disparity_range(rect))
     left = np.stack([rect.rectify_rgb(f) for f in seq.left])
     right = np.stack([rect.rectify_ir(f) for f in seq.right])
     res = spacetime_disparity(left, right, cfg, progress=True)

@@ -26,7 +26,7 @@ class SpacetimeConfig:
     """Smallest disparity searched, pixels."""
     num_disparities: int = 0
     """Disparities searched: ``min_disparity .. min_disparity + num_disparities - 1``; 0 = from the
-    rig, down to 0.4 m (``monobino spacetime``)."""
+    rig, down to :data:`monobino.reproject.MIN_DEPTH_M` (``monobino spacetime``)."""
     min_score: float = 0.6
     """Smallest accepted ZNCC."""
     uniqueness: float = 0.02

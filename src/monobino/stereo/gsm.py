@@ -2,7 +2,20 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+
+
+@dataclass(frozen=True)
+class GSMConfig:
+    """Guided Stereo Matching's modulation of a cost volume (one setting for every guided matcher)."""
+
+    lam: float = 10.0
+    """Peak gain λ (>= 1)."""
+    sigma: float = 1.0
+    """Gaussian width σ, pixels of disparity on the volume's own grid (full resolution for guided
+    SGM, the feature grid for the networks)."""
 
 
 def gsm_modulate(scores: np.ndarray, hints: np.ndarray, lam: float = 10.0, sigma: float = 1.0,
@@ -14,14 +27,15 @@ def gsm_modulate(scores: np.ndarray, hints: np.ndarray, lam: float = 10.0, sigma
     never flip the sign of a score. Pixels without a hint (``v = 0``) are unchanged.
 
     Args:
-        scores: (H, W, D) float, one score per disparity hypothesis.
-        hints: (H, W) float, hint disparity ``g`` in pixels, NaN = no hint (``v = 0``).
+        scores: (..., D) float, one score per disparity hypothesis (e.g. (H, W, D), or (N, D) for
+            only the N hinted pixels).
+        hints: (...) float, hint disparity ``g`` in pixels, NaN = no hint (``v = 0``).
         lam: ``λ >= 1``, the peak gain.
         sigma: Gaussian width, pixels of disparity.
         disparities: (D,) the disparity of each hypothesis; default ``0 .. D-1``.
 
     Returns:
-        (H, W, D) float32 modulated scores.
+        (..., D) float32 modulated scores.
 
     >>> s = np.full((1, 1, 5), 0.5, np.float32); g = np.array([[2.0]])
     >>> [round(float(x), 3) for x in gsm_modulate(s, g, lam=4.0)[0, 0]]
@@ -32,6 +46,6 @@ def gsm_modulate(scores: np.ndarray, hints: np.ndarray, lam: float = 10.0, sigma
     d = np.arange(scores.shape[-1], dtype=np.float32) if disparities is None else np.asarray(disparities, np.float32)
     v = np.isfinite(hints)
     g = np.where(v, hints, 0).astype(np.float32)
-    gauss = lam * np.exp(-((d[None, None, :] - g[..., None]) ** 2) / (2 * sigma * sigma))
+    gauss = lam * np.exp(-((d - g[..., None]) ** 2) / (2 * sigma * sigma))
     factor = np.where(v[..., None], gauss, 1.0).astype(np.float32)
     return (factor * scores).astype(np.float32)

@@ -14,8 +14,6 @@ from monobino.errors import check_image, check_same_size
 class SGBMConfig:
     """OpenCV StereoSGBM parameters (penalties are scaled by the block area as OpenCV suggests)."""
 
-    num_disparities: int = 128
-    """Disparity search range, pixels (rounded up to a multiple of 16)."""
     block_size: int = 5
     """Matching block side, pixels (odd)."""
     uniqueness_ratio: int = 10
@@ -44,12 +42,15 @@ def sgbm_fixed_to_disparity(raw: np.ndarray, min_disparity: int = 0) -> np.ndarr
     return d
 
 
-def sgbm_disparity(left: np.ndarray, right: np.ndarray, config: SGBMConfig = SGBMConfig()) -> np.ndarray:
+def sgbm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: int,
+                   config: SGBMConfig = SGBMConfig()) -> np.ndarray:
     """Passive stereo with OpenCV StereoSGBM (3-way, 8 directions approximated).
 
     Args:
         left: (H, W) float32 in [0, 1], rectified left (RGB as grey).
         right: (H, W) float32 in [0, 1], rectified right (IR).
+        num_disparities: search range ``0 .. num_disparities - 1``, pixels (rounded up to a multiple
+            of 16; :func:`monobino.reproject.disparity_range`).
 
     Returns:
         (H, W) float32 disparity, pixels, NaN = none.
@@ -58,7 +59,7 @@ def sgbm_disparity(left: np.ndarray, right: np.ndarray, config: SGBMConfig = SGB
     check_image(right, "H W", name="right")
     check_same_size(left.shape, right.shape, "left", "right")
     bs = config.block_size
-    nd = int(np.ceil(config.num_disparities / 16) * 16)
+    nd = int(np.ceil(num_disparities / 16) * 16)
     matcher = cv2.StereoSGBM_create(
         minDisparity=0, numDisparities=nd, blockSize=bs, P1=8 * bs * bs, P2=32 * bs * bs,
         disp12MaxDiff=config.disp12_max_diff, uniquenessRatio=config.uniqueness_ratio,

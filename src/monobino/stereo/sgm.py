@@ -2,29 +2,26 @@
 
 The census Hamming cost ``C ∈ [0, 1]`` becomes a score ``S = 1 - C ≥ 0``; GSM peaks the scores
 at the hints (:func:`monobino.stereo.gsm.gsm_modulate`), and ``1 - S'`` is aggregated by SGM along
-8 paths. A per-pixel offset does not change SGM's result, so pixels without a hint are matched
-exactly as by plain SGM, while a hinted pixel's advantage spreads to its neighbours through the
-smoothness terms: hints at 10% of the pixels steer the whole surface.
+8 paths. Only the hinted pixels' costs change, but their advantage spreads to the neighbours
+through the smoothness terms: hints at 10% of the pixels steer the whole surface.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numba as nb
 import numpy as np
 
 from monobino.errors import check_image, check_same_size
-from monobino.stereo.gsm import gsm_modulate
+from monobino.stereo.gsm import GSMConfig, gsm_modulate
 
 
 @dataclass(frozen=True)
 class GuidedSGMConfig:
     """Guided SGM parameters. Costs are census Hamming distances as a fraction of the bits."""
 
-    num_disparities: int = 128
-    """Disparity search range ``0 .. num_disparities - 1``, pixels."""
     census_radius: int = 3
     """Census window half-size (7×7 by default)."""
     block: int = 5
@@ -35,10 +32,8 @@ class GuidedSGMConfig:
     """Penalty for larger steps (divided by 1 + |grey step| / edge_scale at image edges)."""
     edge_scale: float = 0.08
     """Grey-level step at which the large penalty halves."""
-    gsm_lambda: float = 10.0
-    """GSM peak gain λ (>= 1)."""
-    gsm_sigma: float = 1.0
-    """GSM Gaussian width σ, pixels of disparity."""
+    gsm: GSMConfig = field(default_factory=GSMConfig)
+    """Guidance (σ in pixels of disparity)."""
     lr_max_diff: float = 1.0
     """Left-right consistency tolerance, pixels (<= 0 turns the check off)."""
     uniqueness: float = 0.02
@@ -188,13 +183,15 @@ def _select(acc, uniqueness, lr_max_diff):
     return disp
 
 
-def guided_sgm_disparity(left: np.ndarray, right: np.ndarray, hints: np.ndarray | None = None,
+def guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: int, hints: np.ndarray | None = None,
                          config: GuidedSGMConfig = GuidedSGMConfig()) -> np.ndarray:
     """Semi-global matching of a rectified pair, guided by sparse disparity hints.
 
     Args:
         left: (H, W) float32 in [0, 1], rectified left (RGB as grey).
         right: (H, W) float32 in [0, 1], rectified right (IR).
+        num_disparities: search range ``0 .. num_disparities - 1``, pixels
+            (:func:`monobino.reproject.disparity_range`).
         hints: (H, W) float32 hint disparity ``d'_m``, pixels, NaN = no hint; None = plain SGM.
         config: matching parameters.
 
@@ -209,11 +206,15 @@ def guided_sgm_disparity(left: np.ndarray, right: np.ndarray, hints: np.ndarray 
     if nbits > 64:
         raise ValueError(f"census_radius: at most 3 (64-bit codes), got {r}")
     left = left.astype(np.float32)
-    cost = _census_cost(_census(left, r), _census(right.astype(np.float32), r), config.num_disparities, nbits)
+    if num_disparities < 1:
+        raise ValueError(f"num_disparities: must be >= 1, got {num_disparities}")
+    cost = _census_cost(_census(left, r), _census(right.astype(np.float32), r), int(num_disparities), nbits)
     if config.block > 1:
         cost = cv2.blur(cost, (config.block, config.block), borderType=cv2.BORDER_REPLICATE).reshape(cost.shape)
     if hints is not None and np.isfinite(hints).any():
         check_same_size(left.shape, hints.shape, "left", "hints")
-        cost = 1.0 - gsm_modulate(1.0 - cost, hints, config.gsm_lambda, config.gsm_sigma)
+        # Only the hinted pixels change: modulate those rows of the volume, not a full (H, W, D) copy.
+        ys, xs = np.nonzero(np.isfinite(hints))
+        cost[ys, xs] = 1.0 - gsm_modulate(1.0 - cost[ys, xs], hints[ys, xs], config.gsm.lam, config.gsm.sigma)
     acc = _aggregate(cost, left, np.float32(config.p1), np.float32(config.p2), np.float32(config.edge_scale))
     return _select(acc, np.float32(config.uniqueness), np.float32(config.lr_max_diff))

@@ -13,7 +13,7 @@ import numpy as np
 
 
 @nb.njit(inline="always", fastmath=True, boundscheck=False)
-def _match_impl(a, b, r, ndisp, bits, kt, nstrips, max_cost, uniqueness, disp, cost):
+def _match_impl(a, b, r, ndisp, bits, kt, nstrips, max_cost, uniqueness, disp):
     H, W = disp.shape
     Wp = W + 2 * r
     rows_per = (H + nstrips - 1) // nstrips
@@ -59,7 +59,6 @@ def _match_impl(a, b, r, ndisp, bits, kt, nstrips, max_cost, uniqueness, disp, c
                 c0 = int(m >> bits)
                 if kb == 0 or kb == ndisp - 1 or c0 > max_cost:
                     disp[y, x] = np.nan
-                    cost[y, x] = c0
                     continue
                 # Best cost away from the minimum's immediate neighbours (uniqueness test).
                 mask[kb - 1] = big
@@ -72,7 +71,6 @@ def _match_impl(a, b, r, ndisp, bits, kt, nstrips, max_cost, uniqueness, disp, c
                 mask[kb] = 0
                 mask[kb + 1] = 0
                 c2 = int(m2 >> bits)
-                cost[y, x] = c0
                 if (c2 - c0) < uniqueness * c2:
                     disp[y, x] = np.nan
                     continue
@@ -87,13 +85,13 @@ def _match_impl(a, b, r, ndisp, bits, kt, nstrips, max_cost, uniqueness, disp, c
 # The packing shift is a compile-time constant in each variant: 7 bits of hypothesis index in
 # 16-bit keys (up to 128 hypotheses, the fast path), 16 bits in 32-bit keys beyond.
 @nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
-def _match16(a, b, r, ndisp, nstrips, max_cost, uniqueness, disp, cost):
-    _match_impl(a, b, r, ndisp, 7, np.uint16, nstrips, max_cost, uniqueness, disp, cost)
+def _match16(a, b, r, ndisp, nstrips, max_cost, uniqueness, disp):
+    _match_impl(a, b, r, ndisp, 7, np.uint16, nstrips, max_cost, uniqueness, disp)
 
 
 @nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
-def _match32(a, b, r, ndisp, nstrips, max_cost, uniqueness, disp, cost):
-    _match_impl(a, b, r, ndisp, 16, np.uint32, nstrips, max_cost, uniqueness, disp, cost)
+def _match32(a, b, r, ndisp, nstrips, max_cost, uniqueness, disp):
+    _match_impl(a, b, r, ndisp, 16, np.uint32, nstrips, max_cost, uniqueness, disp)
 
 
 def pad_reference(ref: np.ndarray, t_min: int, n_hyp: int, radius: int) -> np.ndarray:
@@ -113,7 +111,7 @@ def pad_reference(ref: np.ndarray, t_min: int, n_hyp: int, radius: int) -> np.nd
 
 
 def block_match(live: np.ndarray, ref_padded: np.ndarray, t_min: int, n_hyp: int, radius: int,
-                max_cost: float, uniqueness: float, threads: int = 0) -> tuple[np.ndarray, np.ndarray]:
+                max_cost: float, uniqueness: float, wide_keys: bool = False) -> np.ndarray:
     """Match each live pixel's window against reference windows shifted along the row.
 
     Args:
@@ -127,11 +125,11 @@ def block_match(live: np.ndarray, ref_padded: np.ndarray, t_min: int, n_hyp: int
         max_cost: largest accepted cost, as a fraction of the window's pixels.
         uniqueness: the second-best cost (away from the best's neighbours) must exceed the best
             by this fraction of itself.
-        threads: row strips to run in parallel (0 = numba's thread count).
+        wide_keys: always use the 32-bit keys (the 16-bit path is taken when it fits: at most 128
+            hypotheses and a window of at most 511 pixels); both give the same result.
 
     Returns:
-        shift: (H, W) float32, subpixel ``t`` (reference column minus live column), NaN = rejected;
-        cost: (H, W) int32, best Hamming cost of the window.
+        (H, W) float32 subpixel shift ``t`` (reference column minus live column), NaN = rejected.
     """
     H, W = live.shape
     r = radius
@@ -143,11 +141,10 @@ def block_match(live: np.ndarray, ref_padded: np.ndarray, t_min: int, n_hyp: int
     area = (2 * r + 1) ** 2
     if n_hyp > 65536 or area > 65535:
         raise ValueError(f"block_match: at most 65536 hypotheses and a 255x255 window (got {n_hyp}, {2 * r + 1})")
-    n_strips = max(1, threads or nb.get_num_threads()) * 2
+    n_strips = nb.get_num_threads() * 2
     disp = np.empty((H, W), np.float32)
-    cost = np.empty((H, W), np.int32)
-    fast = n_hyp <= 128 and (area << 7) + 128 < 65536
+    fast = not wide_keys and n_hyp <= 128 and (area << 7) + 128 < 65536
     kernel = _match16 if fast else _match32
-    kernel(a, b, r, n_hyp, n_strips, int(max_cost * area), float(uniqueness), disp, cost)
+    kernel(a, b, r, n_hyp, n_strips, int(max_cost * area), float(uniqueness), disp)
     disp += np.float32(t_min)
-    return disp, cost
+    return disp

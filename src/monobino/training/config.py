@@ -3,9 +3,13 @@ named presets of ``monobino train``."""
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
+
+from monobino.stereo.networks.config import PSMNET_PRESETS, RAFT_PRESETS, PSMNetConfig, RAFTStereoConfig
 
 
 @dataclass(frozen=True)
@@ -34,8 +38,8 @@ class AugmentConfig:
 class HintConfig:
     """Hints during training (the paper's G)."""
 
-    guided: bool = False
-    """Train with hints (G); otherwise the network never sees one."""
+    guided: bool = True
+    """Train with hints (G); otherwise (``--hints.no-guided``) the network never sees one."""
     msl_fraction: float = 0.1
     """Share of the valid structured-light pixels kept as hints, as at inference."""
     gt_probability: float = 0.25
@@ -49,18 +53,9 @@ class HintConfig:
 
 
 @dataclass(frozen=True)
-class ModelChoice:
-    """Which network to train."""
-
-    architecture: Literal["raft", "psmnet"] = "raft"
-    """RAFT-Stereo-like or PSMNet-like."""
-    preset: Literal["tiny", "small", "full"] = "small"
-    """Size: tiny (tests), small (trains on a CPU), full (the published size)."""
-
-
-@dataclass(frozen=True)
 class TrainConfig:
-    """Everything a training run needs; the checkpoint stores it."""
+    """Everything a training run needs; the checkpoint stores it. The network itself is the
+    ``network`` field of :class:`RAFTTrainConfig` / :class:`PSMNetTrainConfig`."""
 
     out: Path = Path("runs/raft-small")
     """Run folder: checkpoint.pt (resumed automatically), model.pt, log.csv, config.txt."""
@@ -70,11 +65,9 @@ class TrainConfig:
     ``sceneflow:`` / ``irs:`` / ``middlebury2005:`` / ``middlebury2006:`` / ``middlebury2014:`` /
     ``kitti2012:`` / ``kitti2015:`` / ``eth3d:`` + PATH (right image as grey IR, speckles added by the
     paper's "modified" transform, hints from degraded GT)."""
-    model: ModelChoice = field(default_factory=ModelChoice)
-    """Network and size."""
     mix: Literal["O", "M", "OM"] = "OM"
     """Right images: O passive (projector off), M with speckles, OM both at random."""
-    hints: HintConfig = field(default_factory=lambda: HintConfig(guided=True))
+    hints: HintConfig = field(default_factory=HintConfig)
     """Guidance during training (G)."""
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     """Augmentation."""
@@ -108,22 +101,49 @@ class TrainConfig:
     """Store model.pt's weights as float16 (half the size to ship)."""
 
 
-def _preset(arch: str, size: str, **kw) -> TrainConfig:
-    return TrainConfig(out=Path(f"runs/{arch}-{size}"), model=ModelChoice(arch, size), **kw)
+    def resume_key(self) -> str:
+        """What a checkpoint must share with this config to be resumed by it: everything that
+        changes the maths, not where the run lives, how long it runs, nor how it is computed
+        (threads, workers, device, logging, export)."""
+        d = dataclasses.asdict(self)
+        for name in ("out", "steps", "workers", "threads", "device", "log_every", "checkpoint_every", "cache_dir",
+                     "export_half"):
+            d.pop(name)
+        return json.dumps(d, sort_keys=True, default=str)
+
+
+@dataclass(frozen=True)
+class RAFTTrainConfig(TrainConfig):
+    """Training a RAFT-Stereo-like network."""
+
+    network: RAFTStereoConfig = field(default_factory=RAFTStereoConfig)
+    """The network (widths, levels, iterations, GSM); stored in the checkpoint."""
+
+
+@dataclass(frozen=True)
+class PSMNetTrainConfig(TrainConfig):
+    """Training a PSMNet-like network."""
+
+    network: PSMNetConfig = field(default_factory=PSMNetConfig)
+    """The network (widths, hourglasses, disparity range, GSM); stored in the checkpoint."""
+
+
+def _raft(size: str, **kw) -> RAFTTrainConfig:
+    return RAFTTrainConfig(out=Path(f"runs/raft-{size}"), network=RAFT_PRESETS[size], **kw)
+
+
+def _psmnet(size: str, **kw) -> PSMNetTrainConfig:
+    return PSMNetTrainConfig(out=Path(f"runs/psmnet-{size}"), network=PSMNET_PRESETS[size], **kw)
 
 
 TRAIN_PRESETS: dict[str, TrainConfig] = {
-    "raft-tiny": _preset("raft", "tiny", steps=200, batch_size=2, lr=1e-3,
-                         augment=AugmentConfig(crop=(64, 96)), log_every=5, checkpoint_every=50),
-    "raft-small": _preset("raft", "small"),
-    "raft-full": _preset("raft", "full", steps=200000, batch_size=8, lr=2e-4,
-                         augment=AugmentConfig(crop=(320, 720))),
-    "psmnet-tiny": _preset("psmnet", "tiny", steps=200, batch_size=2, lr=1e-3, gamma=0.8,
-                           augment=AugmentConfig(crop=(64, 96)), log_every=5, checkpoint_every=50),
-    "psmnet-small": _preset("psmnet", "small", gamma=0.8),
-    "psmnet-full": _preset("psmnet", "full", steps=100000, batch_size=8, lr=1e-3, gamma=0.8,
-                           augment=AugmentConfig(crop=(256, 512))),
+    "raft-tiny": _raft("tiny", steps=200, batch_size=2, lr=1e-3, augment=AugmentConfig(crop=(64, 96)), log_every=5,
+                       checkpoint_every=50),
+    "raft-small": _raft("small"),
+    "raft-full": _raft("full", steps=200000, batch_size=8, lr=2e-4, augment=AugmentConfig(crop=(320, 720))),
+    "psmnet-tiny": _psmnet("tiny", steps=200, batch_size=2, lr=1e-3, gamma=0.8, augment=AugmentConfig(crop=(64, 96)),
+                           log_every=5, checkpoint_every=50),
+    "psmnet-small": _psmnet("small", gamma=0.8),
+    "psmnet-full": _psmnet("full", steps=100000, batch_size=8, lr=1e-3, gamma=0.8, augment=AugmentConfig(crop=(256, 512))),
 }
-"""Named starting points of ``monobino train PRESET``; every field can still be overridden."""
-
-
+"""Named starting points of ``monobino train PRESET``; every field, the network's included, can still be overridden."""

@@ -12,15 +12,14 @@ import torch
 from torch.utils.data import IterableDataset, get_worker_info
 
 from monobino.errors import MonobinoError
-from monobino.evaluation.evaluate import find_captures
-from monobino.io.capture import Capture, read_capture
+from monobino.io.capture import Capture, find_captures, read_capture
 from monobino.io.images import rgb_to_grey
 from monobino.pipeline import msl_hints
 from monobino.reproject import degrade_like_msl, sample_hints
 from monobino.rig import rectification
 from monobino.rig.presets import PRESETS, preset
 from monobino.rig.rigfile import load_rig
-from monobino.simulate.modify import ModifyConfig, modify_right
+from monobino.simulate.modified_right import ModifyConfig, modify_right
 from monobino.simulate.render import SimConfig, render_reference, simulate_capture
 from monobino.structured_light import MSLConfig
 from monobino.training.augment import augment_pair

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import csv
-import dataclasses
 import io
 import os
 import time
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -18,19 +18,14 @@ from torch.utils.data import DataLoader
 from tqdm import tqdm
 
 from monobino.errors import MonobinoError
-from monobino.io.atomic import atomic_write_text
-from monobino.stereo.networks import build_model, model_config, save_model
-from monobino.stereo.networks.checkpoint import read_checkpoint
+from monobino.atomic import atomic_write_text
+from monobino.stereo.networks.checkpoint import build_model, read_checkpoint, save_model
 from monobino.training.config import TrainConfig
 from monobino.training.data import StereoTrainingSet, open_source
 from monobino.training.loss import sequence_loss
 
 LOG_FIELDS = ("step", "loss", "epe", "bad_2", "lr", "seconds")
 """Columns of log.csv: means over the rows' steps (bad_2 in %), the learning rate, training seconds so far."""
-
-
-def _config_text(cfg: TrainConfig) -> str:
-    return repr(cfg)
 
 
 def _distributed() -> tuple[int, int, int]:
@@ -65,13 +60,20 @@ def _write_log(path: Path, rows: list[dict]) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
-def train(cfg: TrainConfig, progress: bool = True) -> Path:
-    """Train (or resume) a network as ``cfg`` says; returns the exported ``model.pt``.
+@dataclass(eq=False)
+class TrainState:
+    """What a run carries from step to step: the model (and its DDP wrapper), optimiser, schedule,
+    the step reached and the training seconds spent before this process started."""
 
-    Launch under ``torchrun --nproc_per_node N`` for data-parallel training: each process takes
-    ``batch_size`` pairs per step from its own seeded stream, gradients are averaged (NCCL on GPUs,
-    gloo on CPUs) and rank 0 writes the checkpoint and logs.
-    """
+    model: torch.nn.Module
+    ddp: torch.nn.Module
+    optimizer: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.LRScheduler
+    step: int = 0
+    seconds_before: float = 0.0
+
+
+def _setup(cfg: TrainConfig) -> tuple[int, int, torch.device]:
     rank, local_rank, world = _distributed()
     device = _device(cfg.device, local_rank)
     if world > 1 and not dist.is_initialized():
@@ -80,90 +82,120 @@ def train(cfg: TrainConfig, progress: bool = True) -> Path:
         torch.cuda.set_device(device)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    out = Path(cfg.out)
-    ckpt_path, log_path = out / "checkpoint.pt", out / "log.csv"
-    if rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / "config.txt", _config_text(cfg) + "\n")
+    return rank, world, device
 
+
+def _build(cfg: TrainConfig, device: torch.device) -> TrainState:
     torch.manual_seed(cfg.seed)
-    net_cfg = model_config(cfg.model.architecture, cfg.model.preset)
-    model = build_model(net_cfg).to(device)
-    div = net_cfg.divisor
+    model = build_model(cfg.network).to(device)
+    div = cfg.network.divisor
     if cfg.augment.crop[0] % div or cfg.augment.crop[1] % div:
         raise MonobinoError(f"--augment.crop: {cfg.augment.crop} must be multiples of {div} for this model")
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, eps=1e-8)
     scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, cfg.lr, total_steps=cfg.steps + 100, pct_start=0.01,
                                                     cycle_momentum=False, anneal_strategy="linear")
-    step, elapsed = 0, 0.0
-    if ckpt_path.exists():
-        ckpt = read_checkpoint(ckpt_path)
-        if ckpt.get("train_config") != _config_text(dataclasses.replace(cfg, steps=0)):
-            raise MonobinoError(f"{ckpt_path}: belongs to a run with other settings (use another --out)")
-        model.load_state_dict(ckpt["state_dict"])
-        optimizer.load_state_dict(ckpt["optimizer"])
-        if scheduler.state_dict()["total_steps"] == ckpt["scheduler"]["total_steps"]:
-            scheduler.load_state_dict(ckpt["scheduler"])
-        else:
-            # A run extended with --steps: follow the new schedule from the step reached.
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                for _ in range(min(int(ckpt["step"]), cfg.steps)):
-                    scheduler.step()
-        step, elapsed = int(ckpt["step"]), float(ckpt.get("seconds", 0.0))
-    ddp = DistributedDataParallel(model) if world > 1 else model
+    return TrainState(model, model, optimizer, scheduler)
 
-    cache = cfg.cache_dir or out / "cache"
+
+def _resume(state: TrainState, cfg: TrainConfig, ckpt_path: Path) -> None:
+    """Load a checkpoint of the same run (same :meth:`TrainConfig.resume_key`) into ``state``."""
+    ckpt = read_checkpoint(ckpt_path)
+    if ckpt.get("resume_key") != cfg.resume_key():
+        raise MonobinoError(f"{ckpt_path}: belongs to a run with other settings (use another --out)")
+    state.model.load_state_dict(ckpt["state_dict"])
+    state.optimizer.load_state_dict(ckpt["optimizer"])
+    if state.scheduler.state_dict()["total_steps"] == ckpt["scheduler"]["total_steps"]:
+        state.scheduler.load_state_dict(ckpt["scheduler"])
+    else:
+        # A run extended with --steps: follow the new schedule from the step reached.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for _ in range(min(int(ckpt["step"]), cfg.steps)):
+                state.scheduler.step()
+    state.step, state.seconds_before = int(ckpt["step"]), float(ckpt.get("seconds", 0.0))
+
+
+def _data(cfg: TrainConfig, rank: int, step: int):
+    cache = cfg.cache_dir or Path(cfg.out) / "cache"
     # A resumed run continues with fresh data rather than replaying the pairs it has seen.
     stream_seed = cfg.seed * 1_000_003 + rank * 7919 + step
     sources = [open_source(s, stream_seed, cache) for s in cfg.data]
     dataset = StereoTrainingSet(sources, cfg.mix, cfg.hints, cfg.augment, stream_seed)
-    loader = iter(DataLoader(dataset, batch_size=cfg.batch_size, num_workers=cfg.workers,
-                             persistent_workers=cfg.workers > 0))
+    return iter(DataLoader(dataset, batch_size=cfg.batch_size, num_workers=cfg.workers,
+                           persistent_workers=cfg.workers > 0))
 
-    rows = _read_log(log_path, step) if rank == 0 else []
-    bar = tqdm(total=cfg.steps, initial=step, desc="train", unit="step", disable=not progress or rank != 0)
+
+def _save_checkpoint(state: TrainState, cfg: TrainConfig, path: Path, seconds: float) -> None:
+    save_model(path, state.model, {"optimizer": state.optimizer.state_dict(), "scheduler": state.scheduler.state_dict(),
+                                   "step": state.step, "seconds": seconds, "resume_key": cfg.resume_key()})
+
+
+def _export(state: TrainState, cfg: TrainConfig, path: Path) -> None:
+    save_model(path, state.model, {"guided": cfg.hints.guided, "mix": cfg.mix, "steps": state.step,
+                                   "train_config": repr(cfg)}, half=cfg.export_half)
+
+
+def train_step(state: TrainState, cfg: TrainConfig, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+    """One optimiser step on ``batch`` (tensors on the model's device); returns loss, EPE and Bad2."""
+    hints = batch["hints"] if cfg.hints.guided else None
+    preds = state.ddp(batch["left"], batch["right"], hints)
+    loss, metrics = sequence_loss(preds, batch["disparity"], batch["valid"], cfg.gamma, cfg.network.max_disparity_px)
+    if not torch.isfinite(loss):
+        raise MonobinoError(f"training diverged at step {state.step} (loss {float(loss)}); lower --lr")
+    state.optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(state.model.parameters(), cfg.clip)
+    state.optimizer.step()
+    state.scheduler.step()
+    state.step += 1
+    return {"loss": float(loss.detach()), **metrics}
+
+
+def train(cfg: TrainConfig, progress: bool = True) -> Path:
+    """Train (or resume) a network as ``cfg`` says; returns the exported ``model.pt``.
+
+    Launch under ``torchrun --nproc_per_node N`` for data-parallel training: each process takes
+    ``batch_size`` pairs per step from its own seeded stream, gradients are averaged (NCCL on GPUs,
+    gloo on CPUs) and rank 0 writes the checkpoint and logs.
+    """
+    rank, world, device = _setup(cfg)
+    out = Path(cfg.out)
+    ckpt_path, log_path = out / "checkpoint.pt", out / "log.csv"
+    if rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out / "config.txt", repr(cfg) + "\n")
+    state = _build(cfg, device)
+    if ckpt_path.exists():
+        _resume(state, cfg, ckpt_path)
+    if world > 1:
+        state.ddp = DistributedDataParallel(state.model)
+    loader = _data(cfg, rank, state.step)
+
+    rows = _read_log(log_path, state.step) if rank == 0 else []
+    bar = tqdm(total=cfg.steps, initial=state.step, desc="train", unit="step", disable=not progress or rank != 0)
     acc: dict[str, list[float]] = {"loss": [], "epe": [], "bad_2": []}
     t0 = time.time()
-    model.train()
-
-    def save() -> None:
-        extra = {"optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "step": step,
-                 "seconds": elapsed + time.time() - t0,
-                 "train_config": _config_text(dataclasses.replace(cfg, steps=0))}
-        save_model(ckpt_path, model, extra)
-
-    while step < cfg.steps:
+    state.model.train()
+    while state.step < cfg.steps:
         batch = {k: v.to(device, non_blocking=True) for k, v in next(loader).items()}
-        hints = batch["hints"] if cfg.hints.guided else None
-        preds = ddp(batch["left"], batch["right"], hints)
-        loss, metrics = sequence_loss(preds, batch["disparity"], batch["valid"], cfg.gamma)
-        if not torch.isfinite(loss):
-            raise MonobinoError(f"training diverged at step {step} (loss {float(loss)}); lower --lr")
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.clip)
-        optimizer.step()
-        scheduler.step()
-        step += 1
-        acc["loss"].append(float(loss.detach()))
-        acc["epe"].append(metrics["epe"])
-        acc["bad_2"].append(metrics["bad_2"])
+        for k, v in train_step(state, cfg, batch).items():
+            acc[k].append(v)
         bar.update(1)
-        if rank == 0 and (step % cfg.log_every == 0 or step == cfg.steps):
-            row = {"step": step, **{k: f"{np.nanmean(v):.4f}" for k, v in acc.items()},
-                   "lr": f"{scheduler.get_last_lr()[0]:.3e}", "seconds": f"{elapsed + time.time() - t0:.1f}"}
+        seconds = state.seconds_before + time.time() - t0
+        last = state.step == cfg.steps
+        if rank == 0 and (state.step % cfg.log_every == 0 or last):
+            row = {"step": state.step, **{k: f"{np.nanmean(v):.4f}" for k, v in acc.items()},
+                   "lr": f"{state.scheduler.get_last_lr()[0]:.3e}", "seconds": f"{seconds:.1f}"}
             rows.append(row)
             _write_log(log_path, rows)
             bar.set_postfix(loss=row["loss"], epe=row["epe"])
             acc = {k: [] for k in acc}
-        if rank == 0 and (step % cfg.checkpoint_every == 0 or step == cfg.steps):
-            save()
+        if rank == 0 and (state.step % cfg.checkpoint_every == 0 or last):
+            _save_checkpoint(state, cfg, ckpt_path, seconds)
     bar.close()
     final = out / "model.pt"
     if rank == 0:
-        save_model(final, model, {"guided": cfg.hints.guided, "mix": cfg.mix, "steps": step,
-                                  "train_config": _config_text(cfg)}, half=cfg.export_half)
+        _export(state, cfg, final)
     if world > 1:
         dist.barrier()
         dist.destroy_process_group()

@@ -1,13 +1,26 @@
 """Guided stereo networks (PyTorch): RAFT-Stereo-like and PSMNet-like, GSM in the cost volume.
 
-Split as RAFT-Stereo's ``core/``: guidance (GSM, hint downsampling), encoder, correlation, update
-block, the two models, checkpoints and inference on numpy images.
+Split as RAFT-Stereo's ``core/``: configs, guidance (GSM, hint downsampling), encoder, correlation,
+update block, the two models, checkpoints and inference on numpy images. The configs import no
+torch; the rest is loaded on first use, so that listing settings stays cheap.
 """
 
-from monobino.stereo.networks.checkpoint import ARCHITECTURES, build_model, load_model, model_config, save_model
-from monobino.stereo.networks.infer import network_disparity
-from monobino.stereo.networks.psmnet import PSMNET_PRESETS, PSMNet, PSMNetConfig
-from monobino.stereo.networks.raft import RAFT_PRESETS, RAFTStereo, RAFTStereoConfig
+from __future__ import annotations
 
-__all__ = ["ARCHITECTURES", "build_model", "load_model", "model_config", "save_model", "network_disparity",
-           "PSMNET_PRESETS", "PSMNet", "PSMNetConfig", "RAFT_PRESETS", "RAFTStereo", "RAFTStereoConfig"]
+import importlib
+
+from monobino.stereo.networks.config import PSMNET_PRESETS, RAFT_PRESETS, PSMNetConfig, RAFTStereoConfig
+
+_LAZY = {
+    "ARCHITECTURES": "checkpoint", "build_model": "checkpoint", "load_model": "checkpoint", "save_model": "checkpoint",
+    "network_disparity": "infer", "PSMNet": "psmnet", "RAFTStereo": "raft",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = ["PSMNET_PRESETS", "RAFT_PRESETS", "PSMNetConfig", "RAFTStereoConfig", *_LAZY]

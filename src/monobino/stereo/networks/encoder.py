@@ -36,8 +36,8 @@ class ResidualBlock(nn.Module):
 
 
 class Encoder(nn.Module):
-    """7×7 stem at 1/2, then three stages of two residual blocks; stage 2 (and 3) halve again
-    until the output is at ``1 / 2**n_downsample``.
+    """7×7 stem at 1/2, then three stages of ``blocks`` residual blocks each; stage 2 (and 3)
+    halve again until the output is at ``1 / 2**n_downsample``.
 
     Args:
         channels: widths of the three stages.

@@ -1,5 +1,6 @@
 """Guided Stereo Matching inside a network's cost volume: hints at the volume's resolution, the
-Gaussian modulation, and the normalised correlation it needs (DESIGN.md, "Fusion")."""
+Gaussian modulation, and the normalised correlation it needs (scores in [0, 1], so that the
+Gaussian can only peak a score, never invert one)."""
 
 from __future__ import annotations
 

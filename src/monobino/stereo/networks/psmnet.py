@@ -3,48 +3,14 @@ soft-argmin regression."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+
+from monobino.stereo.networks.config import PSMNetConfig
 from monobino.stereo.networks.encoder import Encoder
 from monobino.stereo.networks.guidance import downsample_hints, gsm_factor
-
-
-@dataclass(frozen=True)
-class PSMNetConfig:
-    """Size and behaviour of :class:`PSMNet`."""
-
-    encoder_channels: tuple[int, int, int] = (16, 24, 32)
-    """Widths of the 2-D feature encoder's stages."""
-    feature_dim: int = 16
-    """Channels per view in the concatenation volume."""
-    volume_channels: int = 16
-    """Channels of the 3-D convolutions."""
-    hourglasses: int = 1
-    """Stacked 3-D hourglasses (the published model: 3), each with its own output."""
-    max_disparity: int = 128
-    """Disparities searched, ``0 .. max_disparity - 1`` pixels (a multiple of 4)."""
-    gsm_lambda: float = 10.0
-    """GSM peak gain λ (>= 1)."""
-    gsm_sigma: float = 1.0
-    """GSM width, pixels of the 1/4 volume."""
-
-    @property
-    def divisor(self) -> int:
-        """Image sizes must be multiples of this (pad otherwise)."""
-        return 16
-
-
-PSMNET_PRESETS: dict[str, PSMNetConfig] = {
-    "tiny": PSMNetConfig(encoder_channels=(8, 8, 16), feature_dim=8, volume_channels=8, max_disparity=32),
-    "small": PSMNetConfig(),
-    "full": PSMNetConfig(encoder_channels=(32, 64, 128), feature_dim=32, volume_channels=32, hourglasses=3,
-                         max_disparity=192),
-}
-"""``tiny`` for tests, ``small`` for a CPU, ``full`` at the published PSMNet size."""
 
 
 def _conv3d(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
@@ -76,8 +42,6 @@ class PSMNet(nn.Module):
     (B, 1, H, W) in pixels, one per hourglass in training and the final one at inference.
     """
 
-    kind = "psmnet"
-
     def __init__(self, config: PSMNetConfig = PSMNetConfig()):
         super().__init__()
         if config.max_disparity % 4:
@@ -104,7 +68,7 @@ class PSMNet(nn.Module):
             volume[:, cfg.feature_dim :, d, :, d:] = fr[..., : fr.shape[-1] - d]
         if hints is not None:
             gain = gsm_factor(downsample_hints(hints, 4), torch.arange(d4, dtype=fl.dtype, device=fl.device),
-                              cfg.gsm_lambda, cfg.gsm_sigma)
+                              cfg.gsm.lam, cfg.gsm.sigma)
             volume = volume * gain.unsqueeze(1)
         x = self.stem(volume)
         costs, cost = [], 0

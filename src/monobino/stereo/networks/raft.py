@@ -3,66 +3,16 @@ row correlation modulated by GSM, ConvGRU refinement and convex upsampling."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+
 from monobino.stereo.networks.corr import CorrPyramid
+from monobino.stereo.networks.config import RAFTStereoConfig
 from monobino.stereo.networks.encoder import Encoder, ResidualBlock
 from monobino.stereo.networks.guidance import downsample_hints
 from monobino.stereo.networks.update import UpdateBlock
-
-
-@dataclass(frozen=True)
-class RAFTStereoConfig:
-    """Size and behaviour of :class:`RAFTStereo`."""
-
-    encoder_channels: tuple[int, int, int] = (24, 40, 64)
-    """Widths of the three encoder stages."""
-    encoder_blocks: tuple[int, int, int] = (1, 2, 2)
-    """Residual blocks per encoder stage."""
-    shared_backbone: bool = True
-    """One encoder trunk for both images and the context (RAFT-Stereo's fast variant); False: separate
-    feature and context encoders as in the published model."""
-    feature_dim: int = 64
-    """Channels of the matching features."""
-    hidden_dim: int = 48
-    """Hidden width of each GRU level (the context features have the same width)."""
-    gru_levels: int = 1
-    """GRU resolutions: 1 (1/4), 2 (1/4, 1/8) or 3 (1/4, 1/8, 1/16)."""
-    corr_levels: int = 4
-    """Correlation pyramid levels."""
-    corr_radius: int = 3
-    """Lookup radius per level, pixels of that level."""
-    n_downsample: int = 3
-    """Features at 1/2**n of the image (the disparity is upsampled convexly by 2**n); the CPU-sized
-    presets work at 1/8 (RAFT-Stereo's real-time setting), the published size at 1/4."""
-    train_iters: int = 6
-    """GRU iterations in training."""
-    test_iters: int = 8
-    """GRU iterations at inference."""
-    gsm_lambda: float = 10.0
-    """GSM peak gain λ (>= 1)."""
-    gsm_sigma: float = 1.0
-    """GSM width, pixels of the feature grid."""
-
-    @property
-    def divisor(self) -> int:
-        """Image sizes must be multiples of this (pad otherwise)."""
-        return 2 ** (self.n_downsample + self.gru_levels - 1)
-
-
-RAFT_PRESETS: dict[str, RAFTStereoConfig] = {
-    "tiny": RAFTStereoConfig(encoder_channels=(8, 12, 16), feature_dim=16, hidden_dim=16, corr_levels=2,
-                             corr_radius=2, n_downsample=2, train_iters=3, test_iters=3),
-    "small": RAFTStereoConfig(),
-    "full": RAFTStereoConfig(encoder_channels=(64, 96, 128), encoder_blocks=(2, 2, 2), shared_backbone=False,
-                             feature_dim=256, hidden_dim=128, gru_levels=3, n_downsample=2, corr_radius=4, train_iters=22,
-                             test_iters=32),
-}
-"""``tiny`` for tests, ``small`` trains on a CPU, ``full`` is the published RAFT-Stereo size."""
 
 
 def convex_upsample(disparity: torch.Tensor, mask: torch.Tensor, factor: int) -> torch.Tensor:
@@ -90,8 +40,6 @@ class RAFTStereo(nn.Module):
     in pixels with NaN = none (or None: passive). Output: the list of per-iteration disparities,
     each (B, 1, H, W) in pixels, ``d = x_left - x_right``; the last is the estimate.
     """
-
-    kind = "raft"
 
     def __init__(self, config: RAFTStereoConfig = RAFTStereoConfig()):
         super().__init__()
@@ -129,7 +77,7 @@ class RAFTStereo(nn.Module):
             fmaps, ctx = self.fnet(images), self.cnet(images[:b])
         coarse_hints = None if hints is None else downsample_hints(hints, self.factor)
         corr = CorrPyramid(fmaps[:b], fmaps[b:], c.corr_levels, c.corr_radius, coarse_hints,
-                           c.gsm_lambda, c.gsm_sigma)
+                           c.gsm.lam, c.gsm.sigma)
         levels = [ctx]
         for down in self.cnet_down:
             levels.append(down(levels[-1]))
@@ -149,4 +97,4 @@ class RAFTStereo(nn.Module):
         return predictions
 
 
-__all__ = ["RAFTStereoConfig", "RAFT_PRESETS", "RAFTStereo", "convex_upsample"]
+__all__ = ["RAFTStereo", "convex_upsample"]

@@ -9,32 +9,32 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from monobino.datasets.base import StereoDataset
-from monobino.evaluation.evaluate import EvaluationConfig, _label, _method_key, _pool, markdown_table, subset_sums
-from monobino.io.atomic import atomic_write_text
+from monobino.atomic import atomic_write_text
+from monobino.datasets.base import StereoDataset, StereoSample
+from monobino.evaluation.evaluate import EvaluationConfig
+from monobino.evaluation.tables import cached_sums, markdown_table, method_label, pool_sums, subset_sums
 from monobino.io.images import rgb_to_grey, write_image
 from monobino.io.preview import error_map
 from monobino.pipeline import check_method, match_rectified
-from monobino.reproject import degrade_like_msl, sample_hints
-from monobino.simulate.modify import ModifyConfig, modify_right
+from monobino.reproject import degrade_like_msl, disparity_range, sample_hints
+from monobino.simulate.modified_right import ModifyConfig, modify_right
 
 CONDITION_NAMES = {"on": "modified", "off": "passive"}
 
 
-def _num_disparities(gt: np.ndarray) -> int:
-    top = np.nanmax(gt) if np.isfinite(gt).any() else 64.0
-    return int(np.ceil((top * 1.1 + 1) / 16) * 16)
-
-
-def evaluate_sample(sample, config: EvaluationConfig, seed: int, modify: ModifyConfig = ModifyConfig(),
+def evaluate_sample(sample: StereoSample, config: EvaluationConfig, seed: int, modify: ModifyConfig = ModifyConfig(),
                     maps_dir: Path | None = None) -> dict:
-    """Metric sums of one sample: ``{"on" (modified) / "off" (passive): {method: {subset: sums}}}``."""
+    """Metric sums of one sample: ``{"on" (modified) / "off" (passive): {method: {subset: sums}}}``.
+
+    The classical matchers search ``config.num_disparities`` or, when it is 0, the sample's own
+    range (:attr:`StereoSample.num_disparities`): never a range read off the ground truth.
+    """
     gt = sample.disparity
     passive = rgb_to_grey(sample.right)
     dense = degrade_like_msl(gt, seed)
     hints = sample_hints(dense, config.pipeline.hint_fraction, seed)
     none = np.full_like(gt, np.nan)
-    nd = _num_disparities(gt)
+    nd = disparity_range(config.num_disparities or sample.num_disparities)
     out: dict = {}
     for cond, right, cond_dense, cond_hints in (("on", modify_right(passive, gt, seed, modify), dense, hints),
                                                 ("off", passive, none, none)):
@@ -45,43 +45,42 @@ def evaluate_sample(sample, config: EvaluationConfig, seed: int, modify: ModifyC
                 disp, missing = cond_dense, "skip"
             else:
                 disp, missing = match_rectified(method, sample.left, right, cond_hints, nd, config.pipeline), "count"
-            out[cond][_label(method)] = subset_sums(disp, gt, no_hint, missing)
+            out[cond][method_label(method)] = subset_sums(disp, gt, no_hint, missing)
             if maps_dir is not None:
-                write_image(maps_dir / f"{sample.name}_{_label(method)}_{CONDITION_NAMES[cond]}.png", error_map(disp, gt))
+                write_image(maps_dir / f"{sample.name}_{method_label(method)}_{CONDITION_NAMES[cond]}.png",
+                            error_map(disp, gt))
     return out
 
 
 def evaluate_dataset(dataset: StereoDataset, out_dir: Path, config: EvaluationConfig = EvaluationConfig(),
                      seed: int = 0, progress: bool = True) -> tuple[dict, str]:
-    """Evaluate every sample of ``dataset``; resumable like :func:`evaluate_folder`. A broken sample
-    is reported by path on stderr and skipped."""
+    """Evaluate every sample of ``dataset``; resumable like :func:`evaluate_folder`, each sample's sums
+    stored under its path relative to the dataset root. A broken sample is reported by path on
+    stderr and skipped."""
     for m in config.methods:
         check_method(m, "--methods")
     out_dir = Path(out_dir)
     per_dir = out_dir / "per_sample"
     maps_dir = out_dir / "error_maps" if config.error_maps else None
-    per_dir.mkdir(parents=True, exist_ok=True)
-    key = {"methods": [_method_key(m) for m in config.methods], "pipeline": repr(config.pipeline), "seed": seed}
+    key = {**config.cache_key(), "seed": seed}
     records, names = [], []
     for i, f in enumerate(tqdm(dataset.files, desc="evaluate", unit="pair", disable=not progress)):
-        cache = per_dir / f"{f.name}.json"
-        rec = json.loads(cache.read_text()) if cache.exists() else {}
-        if rec.get("key") == key:
-            records.append(rec["sums"])
+        def compute(i: int = i) -> dict | None:
+            sample = next(dataset.samples_at([i]), None)
+            if sample is None or sample.disparity is None:
+                return None
+            return evaluate_sample(sample, config, seed + i, maps_dir=maps_dir)
+
+        sums = cached_sums(per_dir / f"{f.name}.json", key, compute)
+        if sums is not None:
+            records.append(sums)
             names.append(f.name)
-            continue
-        sample = next(dataset.samples_at([i]), None)
-        if sample is None or sample.disparity is None:
-            continue
-        sums = evaluate_sample(sample, config, seed + i, maps_dir=maps_dir)
-        atomic_write_text(cache, json.dumps({"key": key, "sums": sums}))
-        records.append(sums)
-        names.append(f.name)
-    pooled = _pool(records)
-    labels = tuple(_label(m) for m in config.methods)
+    pooled = pool_sums(records)
+    labels = tuple(method_label(m) for m in config.methods)
     md = (f"Evaluated {len(names)} pairs of {dataset.kind} under {dataset.root}. Columns 'on' = modified (speckles "
-          "added to the right image; hints: 10% of the GT degraded like structured light, the 'msl' row), "
-          "'off' = the passive pair as it is. Pooled over pixels; missing predictions count as 0 px.\n\n"
+          f"added to the right image; hints: {100 * config.pipeline.hint_fraction:g}% of the GT degraded like "
+          "structured light, whose dense version is the 'msl' row), 'off' = the passive pair as it is. Pooled over "
+          "pixels; missing predictions count as 0 px.\n\n"
           + markdown_table(pooled, "all", labels) + "\n\nPixels without a hint:\n\n"
           + markdown_table(pooled, "no_hint", labels) + "\n")
     atomic_write_text(out_dir / "results.json", json.dumps({"samples": names, "metrics": pooled}, indent=2))

@@ -11,7 +11,7 @@ from tqdm import tqdm
 from monobino.datasets.base import StereoDataset
 from monobino.errors import MonobinoError
 from monobino.io.images import write_image
-from monobino.simulate.modify import ModifyConfig, modify_right
+from monobino.simulate.modified_right import ModifyConfig, modify_right
 
 
 def _copy(src: Path, dst: Path) -> None:

@@ -1,4 +1,10 @@
-"""Atomic writes: a reader never sees a half-written file or a half-replaced output folder."""
+"""Atomic writes: a reader never sees a half-written file or a half-replaced output folder.
+
+A leaf module (standard library only), so that every layer can write its files through it.
+The temporary files and folders are created private (``mkstemp``: 0600, ``mkdtemp``: 0700); the
+result gets the permissions a plain ``open(path, "w")`` or ``mkdir`` would give it (the umask's),
+so another user, a web server or a container can read what was written.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +14,12 @@ import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -20,6 +32,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -45,6 +58,7 @@ def atomic_output_dir(path: Path) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         raise
+    os.chmod(stage, 0o777 & ~_umask())
     old = None
     if path.exists():
         old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from monobino.errors import MonobinoError, check_image, check_same_size
-from monobino.simulate.render import _splat
+from monobino.simulate.speckles import splat
 
 
 @dataclass(frozen=True)
@@ -74,6 +74,6 @@ def modify_right(right: np.ndarray, disparity: np.ndarray, seed: int, config: Mo
     d_ref = np.percentile(disparity[valid], config.reference_percentile) if valid.any() else 1.0
     amp = config.brightness * np.clip((d[ok] / d_ref) ** 2, 0, config.max_gain)
     speckles = np.zeros((h, w), np.float64)
-    _splat(speckles, xr[ok], y[ok], amp, config.dot_sigma_px)
+    splat(speckles, xr[ok], y[ok], amp, config.dot_sigma_px)
     out = right + (speckles[..., None] if right.ndim == 3 else speckles)
     return np.clip(out, 0, 1).astype(right.dtype)

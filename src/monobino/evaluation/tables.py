@@ -1,0 +1,115 @@
+"""The tables of an evaluation: metric sums per method and condition, pooled over samples, and
+their markdown layouts (the paper's Tables 1 and 2)."""
+
+from __future__ import annotations
+
+import json
+import math
+import zlib
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from monobino.atomic import atomic_write_text
+from monobino.evaluation.metrics import MetricSums
+from monobino.pipeline import MODELS_DIR, NETWORK_METHODS
+
+CONDITIONS = ("on", "off")
+"""Projector on / off (on a dataset: the speckle-modified and the passive pair)."""
+
+
+def subset_sums(disparity: np.ndarray, gt: np.ndarray, no_hint: np.ndarray, missing: str) -> dict:
+    """``{"all": sums, "no_hint": sums}`` of one prediction (see :class:`MetricSums`, ``missing``)."""
+    out = {}
+    for subset, mask in (("all", None), ("no_hint", no_hint)):
+        s = MetricSums()
+        s.add(disparity, gt, mask, missing)
+        out[subset] = s.to_dict()
+    return out
+
+
+def cached_sums(path: Path, key: dict, compute: Callable[[], dict | None]) -> dict | None:
+    """One sample's metric sums: read from ``path`` if it was stored with the same ``key``, else
+    computed and stored there (atomically), so an interrupted evaluation resumes where it stopped.
+    ``compute`` returns None for a sample it cannot score (nothing is stored, so a later run retries)."""
+    if path.exists():
+        try:
+            rec = json.loads(path.read_text())
+        except (OSError, ValueError):
+            rec = {}
+        if rec.get("key") == key:
+            return rec["sums"]
+    sums = compute()
+    if sums is not None:
+        atomic_write_text(path, json.dumps({"key": key, "sums": sums}))
+    return sums
+
+
+def method_label(method: str) -> str:
+    """Row name: a checkpoint's file name without ``.pt``."""
+    return Path(method).stem if method.endswith(".pt") else method
+
+
+def method_key(method: str) -> str:
+    """What identifies a method's results in a cache: its name, and for a network its file's checksum."""
+    # A retrained checkpoint must not reuse cached sums of the old one.
+    if method.endswith(".pt"):
+        return f"{method}@{zlib.crc32(Path(method).read_bytes()):08x}"
+    if method in NETWORK_METHODS:
+        return f"{method}@{zlib.crc32((MODELS_DIR / f'{method}.pt').read_bytes()):08x}"
+    return method
+
+
+def pool_sums(per_capture: list[dict]) -> dict:
+    """Pool per-sample sums ``{condition: {method: {subset: sums}}}`` into
+    ``{subset: {method: {condition: metrics}}}`` (metrics pooled over all pixels)."""
+    table: dict = {}
+    for rec in per_capture:
+        rec = {k: v for k, v in rec.items() if k in CONDITIONS}
+        for cond, methods in rec.items():
+            for method, subsets in methods.items():
+                for subset, d in subsets.items():
+                    table.setdefault(subset, {}).setdefault(method, {}).setdefault(cond, MetricSums()).merge(d)
+    return {sub: {m: {c: s.result().as_dict() for c, s in conds.items()} for m, conds in ms.items()} for sub, ms in table.items()}
+
+
+def pool_table1(per_capture: list[dict]) -> dict:
+    """Pool the ``"table1"`` entries of per-sample sums into ``{network: {right image: metrics}}``."""
+    table: dict = {}
+    for rec in per_capture:
+        for method, rights in rec.get("table1", {}).items():
+            for right, d in rights.items():
+                table.setdefault(method, {}).setdefault(right, MetricSums()).merge(d)
+    return {m: {r: s.result().as_dict() for r, s in rights.items()} for m, rights in table.items()}
+
+
+def _fmt(x: float, pct: bool = False) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    return f"{x:.2f}" if pct else f"{x:.3f}"
+
+
+def markdown_table(pooled: dict, subset: str, methods: tuple[str, ...]) -> str:
+    """The Table-2 layout: rows are methods; projector on / off × EPE, Bad0.5, Bad1, Bad2, density."""
+    head = "| method | EPE (on) | Bad0.5 % (on) | Bad1 % (on) | Bad2 % (on) | density % (on) | EPE (off) | Bad0.5 % (off) | Bad1 % (off) | Bad2 % (off) | density % (off) |"
+    lines = [head, "|" + "---|" * 11]
+    for m in methods:
+        row = [m]
+        for cond in CONDITIONS:
+            r = pooled.get(subset, {}).get(m, {}).get(cond)
+            if r is None:
+                row += ["-"] * 5
+            else:
+                row += [_fmt(r["epe"]), _fmt(r["bad_0_5"], True), _fmt(r["bad_1"], True), _fmt(r["bad_2"], True), _fmt(r["density"], True)]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def markdown_table1(table1: dict) -> str:
+    """The Table-1 layout: rows are networks; EPE and Bad2 with the passive and the speckled right image."""
+    lines = ["| network | EPE (passive) | EPE (speckled) | Bad2 % (passive) | Bad2 % (speckled) |", "|---|---|---|---|---|"]
+    for m, rights in table1.items():
+        p, s = rights.get("passive", {}), rights.get("speckled", {})
+        lines.append(f"| {m} | {_fmt(p.get('epe'))} | {_fmt(s.get('epe'))} | {_fmt(p.get('bad_2'), True)} | {_fmt(s.get('bad_2'), True)} |")
+    return "\n".join(lines)

@@ -1,0 +1,71 @@
+"""The projector's dots in a scene: where they land, which camera sees them, and the Gaussian splat
+that draws a dot (also used by the paper's "modified" transform)."""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from monobino.rig import Rig
+from monobino.rig.rig import transform_points
+from monobino.simulate.pattern import DotPattern
+from monobino.simulate.scene import Scene
+from monobino.simulate.sensor import resolution_scale
+
+
+@nb.njit(cache=True)
+def splat(img, u, v, amp, sigma):
+    """Add Gaussian dots of amplitude ``amp`` (N,) and radius ``sigma`` (pixels) at subpixel ``(u, v)``
+    (N,) to ``img`` (H, W) float64, in place."""
+    h, w = img.shape
+    rad = int(np.ceil(3 * sigma))
+    inv = 1.0 / (2 * sigma * sigma)
+    for i in range(len(u)):
+        cu, cv_ = u[i], v[i]
+        iu, iv = int(np.rint(cu)), int(np.rint(cv_))
+        for y in range(max(0, iv - rad), min(h, iv + rad + 1)):
+            dy = y - cv_
+            for x in range(max(0, iu - rad), min(w, iu + rad + 1)):
+                dx = x - cu
+                img[y, x] += amp[i] * np.exp(-(dx * dx + dy * dy) * inv)
+
+
+def dot_hits(scene: Scene, rig: Rig, pattern: DotPattern) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the projector's dots land: first surface hit from the projector (so projector shadows
+    fall out), irradiance ∝ cos(incidence) / distance². Returns points (N, 3) in the RGB frame,
+    amplitudes (N,) and a hit mask (N,)."""
+    T_rgb_from_proj = rig.T_rgb_from_ir @ rig.T_ir_from_projector
+    d_proj = np.column_stack([pattern.xy, np.ones(len(pattern.xy))])
+    dirs = d_proj @ T_rgb_from_proj[:3, :3].T
+    origin = T_rgb_from_proj[:3, 3]
+    t, normal, _, albedo_ir = scene.intersect(origin, dirs)
+    hit = np.isfinite(t)
+    dn = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+    p = origin + np.where(hit, t, 0)[:, None] * dirs
+    dist = np.linalg.norm(p - origin, axis=1)
+    cos = np.abs(np.einsum("ij,ij->i", normal, dn))
+    amp = rig.projector.power * albedo_ir * cos * (rig.reference_distance_m / np.maximum(dist, 1e-3)) ** 2 * pattern.gain
+    return p, amp, hit
+
+
+def splat_dots(rig: Rig, hits: tuple[np.ndarray, np.ndarray, np.ndarray], depth_view: np.ndarray,
+                view: str = "ir") -> np.ndarray:
+    """The dots as the ``view`` camera ('ir' or 'rgb') sees them, those hidden from it removed
+    (``depth_view``: that camera's z-depth, inf = nothing)."""
+    p, amp, hit = hits
+    cam = rig.ir if view == "ir" else rig.rgb
+    u, v, z = cam.project(transform_points(rig.T_ir_from_rgb, p) if view == "ir" else p)
+    h, w = depth_view.shape
+    iu, iv = np.rint(np.nan_to_num(u, nan=-1)).astype(int), np.rint(np.nan_to_num(v, nan=-1)).astype(int)
+    inside = hit & (z > 0) & (iu >= 0) & (iu < w) & (iv >= 0) & (iv < h)
+    seen = np.zeros_like(inside)
+    zi = depth_view[iv[inside], iu[inside]]
+    seen[inside] = z[inside] <= zi * 1.01 + 0.002
+    img = np.zeros((h, w), np.float64)
+    splat(img, u[seen], v[seen], amp[seen], rig.projector.dot_sigma_px * resolution_scale(rig))
+    return img
+
+
+def render_dots(scene: Scene, rig: Rig, pattern: DotPattern, depth_view: np.ndarray, view: str = "ir") -> np.ndarray:
+    """The projector's dots as the ``view`` camera sees them (:func:`dot_hits`, :func:`splat_dots`)."""
+    return splat_dots(rig, dot_hits(scene, rig, pattern), depth_view, view)

@@ -1,0 +1,54 @@
+"""The whole chain on rigs of every layout: rectified or not, the IR camera right or left of the RGB one."""
+
+import numpy as np
+import pytest
+
+from monobino.evaluation import disparity_metrics
+from monobino.pipeline import run_pipeline
+from monobino.rig import preset, rig_from_dict, rig_to_dict
+from monobino.simulate import SceneConfig, SimConfig, simulate_capture
+
+SIM = SimConfig(scene=SceneConfig(textured_fraction=0.5))
+
+
+def _rig(ir_left: bool, rotated: bool):
+    d = rig_to_dict(preset("half").scaled(0.5))
+    T = np.eye(4)
+    if rotated:  # a real rig: turned by 1.5° about y, a little off the x axis, another principal point
+        a = np.deg2rad(1.5)
+        T[:3, :3] = [[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]]
+        T[1, 3], T[2, 3] = 0.002, 0.001
+        d["ir"]["cx"] += 3.0
+    T[0, 3] = 0.09414 if ir_left else -0.09414
+    d["T_ir_from_rgb"] = T.tolist()
+    d["T_projector_from_ir"][0][3] = -0.063 if ir_left else 0.063  # between the two cameras
+    return rig_from_dict(d)
+
+
+@pytest.fixture(scope="module")
+def reference_scores():
+    cap = simulate_capture(_rig(False, False), 3, SIM)
+    return {m: disparity_metrics(run_pipeline(cap, m).disparity, cap.gt.disparity, missing="skip")
+            for m in ("guided-sgm", "sgbm")}
+
+
+@pytest.mark.parametrize("ir_left,rotated", [(True, False), (False, True), (True, True)])
+def test_every_layout_matches_as_well_as_the_rectified_ir_right_rig(ir_left, rotated, reference_scores):
+    rig = _rig(ir_left, rotated)
+    cap = simulate_capture(rig, 3, SIM)
+    gt = cap.gt.disparity
+    assert np.nanmin(gt) > 0  # GT disparity is positive in every layout
+    for method in ("guided-sgm", "sgbm"):
+        res = run_pipeline(cap, method)
+        m = disparity_metrics(res.disparity, gt, missing="skip")
+        ref = reference_scores[method]
+        # As accurate where it answers (a wrong sign or grid would be ~100% bad); the density differs
+        # a little because the cameras see other parts of the room (SGBM leaves its first columns empty).
+        assert m.bad_2 < ref.bad_2 + 3 and m.density > ref.density - 15, (method, m, ref)
+        # Depth in the original RGB frame agrees with the simulator's z-depth where the match is right.
+        good = np.abs(res.disparity - gt) < 0.1
+        rel = np.abs(res.depth_m[good] - cap.gt.depth_m[good]) / cap.gt.depth_m[good]
+        assert np.median(rel) < 0.01
+    msl = run_pipeline(cap, "msl")
+    mm = disparity_metrics(msl.disparity, gt, missing="skip")
+    assert mm.density > 30 and mm.bad_2 < 2, mm
