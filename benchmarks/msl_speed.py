@@ -40,13 +40,13 @@ def main() -> None:
     rig = preset("full")
     cap = simulate_capture(rig, seed=3)
     # Pick the near limit that gives exactly the requested number of hypotheses.
+    cfg = replace(MSLConfig(), speckle_size=args.speckle_size)
     for z in np.linspace(0.8, 0.3, 2001):
-        cfg = replace(MSLConfig(), min_depth_m=float(z), speckle_size=args.speckle_size)
-        if shift_range(rig, cfg)[1] >= args.hypotheses:
+        if shift_range(rig, cfg, float(z))[1] >= args.hypotheses:
             break
-    n_hyp = shift_range(rig, cfg)[1]
-    res = msl_depth(cap.ir, cap.reference, rig, cfg)
-    msl_fps = _fps(lambda: msl_depth(cap.ir, cap.reference, rig, cfg), args.repeats)
+    n_hyp = shift_range(rig, cfg, float(z))[1]
+    res = msl_depth(cap.ir, cap.reference, rig, cfg, float(z))
+    msl_fps = _fps(lambda: msl_depth(cap.ir, cap.reference, rig, cfg, float(z)), args.repeats)
 
     ir8 = np.rint(cap.ir * 255).astype(np.uint8)
     ref8 = np.rint(cap.reference * 255).astype(np.uint8)
@@ -55,7 +55,7 @@ def main() -> None:
     # StereoBM searches x_left - d in the right image: give it the pair in the order whose shift is positive.
     pair = (ir8, ref8) if rig.msl_shift_sign > 0 else (ref8, ir8)
     bm_fps = _fps(lambda: bm.compute(*pair), args.repeats)
-    print(f"1280x960, {n_hyp} MSL hypotheses (depth {cfg.min_depth_m:.3f}-{cfg.max_depth_m} m), "
+    print(f"1280x960, {n_hyp} MSL hypotheses (depth {z:.3f}-{cfg.max_depth_m} m), "
           f"StereoBM {nd} disparities, {cv2.getNumThreads()} OpenCV threads; MSL density {100 * res.density:.1f}%")
     print(f"ratio msl/stereobm = {msl_fps / bm_fps:.2f}")
     print(f"msl_fps={msl_fps:.1f} stereobm_fps={bm_fps:.1f}")

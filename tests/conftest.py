@@ -35,3 +35,19 @@ def tiny_rig_file(tmp_path_factory, tiny_rig):
     p = tmp_path_factory.mktemp("rig") / "rig.yaml"
     save_rig(tiny_rig, p)
     return p
+
+
+@pytest.fixture(scope="session")
+def tiny_middlebury2014(tmp_path_factory, tiny_capture):
+    """The tiny capture as a Middlebury 2014 dataset (passive right image), twice: ``trainingQ/Art``
+    and ``trainingH/Art`` (the same scene name in two sub-folders, as the real dataset has)."""
+    from monobino.io.images import write_image, write_pfm
+
+    root = tmp_path_factory.mktemp("mb2014")
+    for sub in ("trainingQ", "trainingH"):
+        scene = root / sub / "Art"
+        write_image(scene / "im0.png", tiny_capture.rgb)
+        write_image(scene / "im1.png", tiny_capture.ir_off)
+        write_pfm(scene / "disp0.pfm", tiny_capture.gt.disparity)
+        (scene / "calib.txt").write_text("cam0=[266.7 0 160; 0 266.7 120; 0 0 1]\ndoffs=0\nbaseline=94.14\nndisp=48\n")
+    return root

@@ -228,16 +228,10 @@ def test_modify_command_is_resumable_and_keeps_the_layout(tmp_path):
     assert (dst / "A-perfect" / "im1.png").stat().st_mtime_ns == first and (dst / "B-perfect" / "im1.png").exists()
 
 
-def test_evaluate_runs_on_a_dataset_and_keys_samples_by_their_path(tmp_path, tiny_capture):
-    # Two scenes with the same folder name in two sub-folders (as Middlebury's trainingQ / trainingH).
-    for sub in ("trainingQ", "trainingH"):
-        root = tmp_path / "mb" / sub / "Art"
-        write_image(root / "im0.png", tiny_capture.rgb)
-        write_image(root / "im1.png", tiny_capture.ir_off)
-        write_pfm(root / "disp0.pfm", tiny_capture.gt.disparity)
-        (root / "calib.txt").write_text("cam0=[266.7 0 160; 0 266.7 120; 0 0 1]\ndoffs=0\nbaseline=94.14\nndisp=48\n")
+def test_evaluate_runs_on_a_dataset_and_keys_samples_by_their_path(tmp_path, tiny_middlebury2014):
+    # Two scenes with the same folder name in two sub-folders: two results, not one counted twice.
     out = tmp_path / "ev"
-    r = subprocess.run([sys.executable, "-m", "monobino.cli", "evaluate", f"middlebury2014:{tmp_path / 'mb'}",
+    r = subprocess.run([sys.executable, "-m", "monobino.cli", "evaluate", f"middlebury2014:{tiny_middlebury2014}",
                         "--out", str(out), "--methods", "sgbm", "msl", "guided-sgm"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     import json

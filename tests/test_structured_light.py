@@ -65,3 +65,59 @@ def test_no_speckles_no_depth():
     rig = preset("half")
     cap = simulate_capture(rig, 2, scene=plane_scene(1.0))
     assert msl_depth(cap.ir_off, cap.reference, rig).density < 0.02
+
+
+def test_the_16_and_32_bit_matchers_agree_exactly():
+    from monobino.structured_light.match import block_match, pad_reference
+
+    rng = np.random.default_rng(0)
+    ref = (rng.random((40, 90)) < 0.3).astype(np.uint8)
+    live = np.roll(ref, -7, axis=1)  # t = u_ref - u_live = 7 everywhere
+    live[rng.random(live.shape) < 0.05] ^= 1  # a little noise
+    b = pad_reference(ref, 0, 20, 4)
+    fast = block_match(live, b, 0, 20, 4, 0.4, 0.1)
+    wide = block_match(live, b, 0, 20, 4, 0.4, 0.1, wide_keys=True)
+    np.testing.assert_array_equal(fast, wide)
+    core = fast[6:-6, 6:-30]
+    assert np.isfinite(core).mean() > 0.9 and np.nanmax(np.abs(core - 7)) < 0.5
+
+
+def test_speckle_filter_takes_shift_ranges_beyond_int16_times_16():
+    from monobino.structured_light.msl import remove_speckles
+
+    shift = np.full((30, 30), 2500.0, np.float32)  # ×16 would overflow int16
+    shift[10:12, 10:12] = 2900.0  # a 4-pixel blob 400 px off its surroundings
+    shift[0, 0] = np.nan
+    drop = remove_speckles(shift, t_min=2000, n_hyp=3000, max_size=10, max_step_px=1.0)
+    assert drop[10:12, 10:12].all() and drop.sum() == 4
+    assert not remove_speckles(shift, 2000, 3000, 3, 1.0).any()  # blob larger than max_size: kept
+
+
+def test_lens_distortion_of_the_ir_camera_is_undone():
+    import cv2
+
+    from monobino.rig import rig_from_dict, rig_to_dict
+
+    rig = preset("half")
+    cap = simulate_capture(rig, 1, scene=plane_scene(1.1, (0.2, 0.0, -1.0)))
+    d = rig_to_dict(rig)
+    d["ir"]["dist"] = [-0.12, 0.03, 0.0, 0.0, 0.0]
+    distorted = rig_from_dict(d)
+    K, D = distorted.ir.K, distorted.ir.D
+    h, w = cap.ir.shape
+    # A distorted image: each distorted pixel shows what the ideal camera saw at its undistorted position.
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    und = cv2.undistortPoints(np.stack([u.ravel(), v.ravel()], -1)[:, None], K, D, P=K).reshape(h, w, 2)
+    maps = und[..., 0].astype(np.float32), und[..., 1].astype(np.float32)
+    warp = lambda img: cv2.remap(img, *maps, cv2.INTER_LINEAR)  # noqa: E731
+    ideal = msl_depth(cap.ir, cap.reference, rig)
+    undone = msl_depth(warp(cap.ir), warp(cap.reference), distorted)
+    ignored = msl_depth(warp(cap.ir), warp(cap.reference), rig)  # the same images, distortion not modelled
+
+    def error(res):  # median relative depth difference to the ideal camera's result, pixel for pixel
+        both = ideal.valid & res.valid
+        return np.median(np.abs(res.depth_m[both] / ideal.depth_m[both] - 1))
+
+    # The result lies on the undistorted grid, so it matches the ideal camera's pixel for pixel.
+    assert undone.density > ideal.density - 0.03 and error(undone) < 0.004
+    assert error(ignored) > 3 * error(undone)  # the test can tell: not modelling the lens is worse

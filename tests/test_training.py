@@ -95,22 +95,15 @@ def test_a_short_training_run_lowers_the_loss(preset, tiny_capture_dir, tmp_path
     assert read_checkpoint(model_path)["guided"] is True
 
 
-def test_training_on_a_public_dataset_with_modified_pairs_and_degraded_gt_hints(tiny_capture, tmp_path):
-    from monobino.io.images import write_image, write_pfm
-
-    scene = tmp_path / "mb2014" / "room-perfect"
-    write_image(scene / "im0.png", tiny_capture.rgb)
-    write_image(scene / "im1.png", tiny_capture.ir_off)
-    write_pfm(scene / "disp0.pfm", tiny_capture.gt.disparity)
-    (scene / "calib.txt").write_text("cam0=[266.7 0 160; 0 266.7 120; 0 0 1]\ndoffs=0\nbaseline=94.14\n")
-    source = open_source(f"middlebury2014:{tmp_path / 'mb2014'}")
+def test_training_on_a_public_dataset_with_modified_pairs_and_degraded_gt_hints(tiny_middlebury2014, tmp_path):
+    source = open_source(f"middlebury2014:{tiny_middlebury2014}")
     pair = source.sample(np.random.default_rng(0))
     assert set(pair.rights) == {"passive", "speckled"}
     assert (pair.rights["speckled"] >= pair.rights["passive"] - 1e-6).all()
     assert (pair.rights["speckled"] - pair.rights["passive"]).max() > 0.2  # speckles were added
     hinted = np.isfinite(pair.msl_hints["speckled"])
     assert 0.2 < hinted.mean() < 0.8 and not np.isfinite(pair.msl_hints["passive"]).any()
-    cfg = dataclasses.replace(TRAIN_PRESETS["raft-tiny"], out=tmp_path / "run", data=(f"middlebury2014:{tmp_path / 'mb2014'}",),
+    cfg = dataclasses.replace(TRAIN_PRESETS["raft-tiny"], out=tmp_path / "run", data=(f"middlebury2014:{tiny_middlebury2014}",),
                               steps=3, log_every=1, augment=STILL, threads=1, device="cpu")
     train(cfg, progress=False)
     assert len(_log(tmp_path / "run" / "log.csv")) == 3
