@@ -61,15 +61,21 @@ def test_gsm_rejects_lambda_below_one():
         gsm_factor(torch.zeros(1, 1, 1, 1), torch.arange(3.0), 0.5, 1.0)
 
 
-def test_downsample_hints_keeps_holes_and_rescales():
+def test_downsample_hints_keeps_the_nearest_surface_and_drops_mixed_blocks():
     h = torch.full((1, 1, 8, 8), NAN)
-    h[0, 0, 0, 0], h[0, 0, 3, 3] = 40.0, 48.0  # two hints in the first 4x4 block
-    h[0, 0, 6, 5] = 20.0  # one in the last block
+    h[0, 0, 0, 0], h[0, 0, 3, 3] = 40.0, 42.0  # one surface, a little slanted
+    h[0, 0, 6, 5] = 20.0  # a single hint
+    h[0, 0, 1, 5], h[0, 0, 2, 6] = 20.0, 60.0  # a depth edge inside the block: no hint there
     out = downsample_hints(h, 4)
     assert out.shape == (1, 1, 2, 2)
-    assert out[0, 0, 0, 0].item() == pytest.approx(11.0)  # mean 44 px / 4
+    assert out[0, 0, 0, 0].item() == pytest.approx(10.5)  # the nearer value, 42 px / 4 (a mean would say 10.25)
     assert out[0, 0, 1, 1].item() == pytest.approx(5.0)
-    assert math.isnan(out[0, 0, 0, 1].item()) and math.isnan(out[0, 0, 1, 0].item())  # holes stay holes
+    assert math.isnan(out[0, 0, 0, 1].item())  # 20 and 60 px lie on two surfaces: neither is hinted
+    assert math.isnan(out[0, 0, 1, 0].item())  # holes stay holes
+    # An edge between 40 px and 44 px (one coarse pixel apart) still counts as one surface.
+    h2 = torch.full((1, 1, 4, 4), NAN)
+    h2[0, 0, 0, 0], h2[0, 0, 3, 3] = 40.0, 44.0
+    assert downsample_hints(h2, 4).item() == pytest.approx(11.0)
 
 
 def test_normalised_correlation_is_in_unit_range_and_one_for_equal_features():

@@ -186,3 +186,49 @@ def test_sequence_loss_ignores_gt_beyond_the_networks_range():
     valid = torch.ones_like(gt, dtype=torch.bool)
     assert float(sequence_loss([pred], gt, valid)[0]) == pytest.approx((1 + 73) / 2)
     assert float(sequence_loss([pred], gt, valid, max_disparity=127.0)[0]) == pytest.approx(1.0)
+
+
+def test_procedural_pairs_have_exact_gt_and_are_deterministic():
+    import cv2
+
+    from monobino.training.procedural import ProceduralConfig, procedural_pair, render_layers
+
+    cfg = ProceduralConfig(size=(96, 160))
+    left, right, gt = render_layers(np.random.default_rng(5), cfg)
+    h, w = gt.shape
+    xx, yy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+
+    def warp_error(d):  # the right view sampled at x - d, against the left view
+        back = cv2.remap(right, xx - d, yy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=-1)
+        seen = (back >= 0).all(-1)
+        return float(np.median(np.abs(back - left).max(-1)[seen]))
+
+    assert np.isfinite(gt).all() and gt.min() > 0
+    assert warp_error(gt) < 0.01  # the same albedo where the GT says (occlusions are a minority)
+    assert warp_error(gt + 1.5) > 5 * warp_error(gt)  # the check can tell a wrong disparity
+    a, b, c = procedural_pair(7, cfg), procedural_pair(7, cfg), procedural_pair(8, cfg)
+    np.testing.assert_array_equal(a.rights["speckled"], b.rights["speckled"])
+    np.testing.assert_array_equal(a.disparity, b.disparity)
+    assert not np.array_equal(a.left, c.left)
+    assert (a.rights["speckled"] >= a.rights["passive"] - 1e-6).all() and np.isfinite(a.msl_hints["speckled"]).any()
+
+
+def test_a_short_run_on_procedural_pairs_learns_to_match(tmp_path):
+    from monobino.stereo.networks import network_disparity
+    from monobino.training.procedural import ProceduralConfig, procedural_pair
+
+    held_out = [procedural_pair(10_000 + i, ProceduralConfig(max_disparity=(16.0,))) for i in range(3)]
+
+    def epe(model):
+        return np.mean([np.nanmean(np.abs(network_disparity(model, p.left, p.rights["passive"]) - p.disparity))
+                        for p in held_out])
+
+    cfg = dataclasses.replace(TRAIN_PRESETS["raft-tiny"], out=tmp_path / "run", data=("procedural:16",), mix="O",
+                              steps=150, log_every=50, checkpoint_every=150, lr=2e-3, threads=1, device="cpu",
+                              augment=dataclasses.replace(STILL, crop=(64, 96)))
+    torch.manual_seed(cfg.seed)
+    from monobino.stereo.networks import build_model
+
+    before = epe(build_model(cfg.network).eval())
+    after = epe(load_model(train(cfg, progress=False)))
+    assert after < 0.6 * before, (before, after)

@@ -19,6 +19,7 @@ from monobino.reproject import (MIN_DEPTH_M, depth_to_disparity, disparity_range
                                 sample_hints)
 from monobino.rig import Rectification, rectification
 from monobino.stereo import GuidedSGMConfig, SGBMConfig, guided_sgm_disparity, sgbm_disparity
+from monobino.stereo.fill import FILL_SUFFIX, fill_holes
 from monobino.structured_light import MSLConfig, MSLResult, msl_depth
 
 MODELS_DIR = Path(__file__).parent / "models"
@@ -36,14 +37,16 @@ def is_network(method: str) -> bool:
 
 
 def check_method(method: str, option: str = "--method") -> None:
-    """Raise a one-line error for a method that is neither known nor an existing checkpoint."""
-    if method in METHODS:
+    """Raise a one-line error for a method that is neither known nor an existing checkpoint
+    (a classical matcher may carry the ``+fill`` suffix: its holes filled along the row)."""
+    if method in METHODS or (method.endswith(FILL_SUFFIX) and method.removesuffix(FILL_SUFFIX) in ("sgbm", "guided-sgm")):
         return
     if method.endswith(".pt"):
         if not Path(method).is_file():
             raise MonobinoError(f"{option}: checkpoint {method} does not exist")
         return
-    raise MonobinoError(f"{option}: unknown '{method}' (choose from {', '.join(METHODS)}, or a .pt checkpoint)")
+    raise MonobinoError(f"{option}: unknown '{method}' (choose from {', '.join(METHODS)}, sgbm+fill, guided-sgm+fill, "
+                        "or a .pt checkpoint)")
 
 
 @lru_cache(maxsize=8)
@@ -71,6 +74,9 @@ class PipelineConfig:
     """Share of the valid structured-light pixels used as hints (the paper: 10%)."""
     hint_seed: int = 0
     """Seed of the hint sampling."""
+    hint_grid: int = 1
+    """Keep only the sampled hints on every n-th row and column: 8 reproduces the paper's protocol
+    (only every 8th pixel reaches its 1/8 cost volume), to compare with its Table 2 like for like."""
     min_depth_m: float = MIN_DEPTH_M
     """Nearest depth searched, metres: sets the stereo matchers' disparity range and the structured
     light's shift range."""
@@ -130,7 +136,7 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
     """Run a stereo matcher (not ``msl``) on a rectified pair.
 
     Args:
-        method: ``sgbm``, ``guided-sgm``, a bundled network or a checkpoint path.
+        method: ``sgbm``, ``guided-sgm`` (either with ``+fill``), a bundled network or a checkpoint path.
         left: (H, W, 3) float32 in [0, 1], rectified left (RGB) image.
         right: (H, W) float32 in [0, 1], rectified right (IR) image.
         hints: (H, W) float32 sparse hint disparity, pixels, NaN = none; unguided methods ignore it.
@@ -140,6 +146,8 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
     Returns:
         (H, W) float32 disparity, pixels, NaN = none.
     """
+    if method.endswith(FILL_SUFFIX):
+        return fill_holes(match_rectified(method.removesuffix(FILL_SUFFIX), left, right, hints, num_disparities, config))
     if is_network(method):
         from monobino.stereo.networks import network_disparity
 
@@ -179,7 +187,7 @@ def run_pipeline(capture: Capture, method: str = METHODS[0], config: PipelineCon
     rect = rectification(capture.rig)
     z_rect, hint_dense, msl = msl_hints(ir, capture, rect, config.msl, msl, config.min_depth_m)
     if hints is None:
-        hints = sample_hints(hint_dense, config.hint_fraction, config.hint_seed)
+        hints = sample_hints(hint_dense, config.hint_fraction, config.hint_seed, config.hint_grid)
     if method == "msl":
         disp_rect = hint_dense
     else:

@@ -33,8 +33,9 @@ TABLE1_RIGHTS = (("passive", "off"), ("speckled", "on"))
 class EvaluationConfig:
     """What ``monobino evaluate`` runs."""
 
-    methods: tuple[str, ...] = ("sgbm", "msl", "guided-sgm") + NETWORK_METHODS[::-1]
-    """Methods (rows of the tables): names or network checkpoints (``*.pt``)."""
+    methods: tuple[str, ...] = ("sgbm", "sgbm+fill", "msl", "guided-sgm", "guided-sgm+fill") + NETWORK_METHODS[::-1]
+    """Methods (rows of the tables): names (``+fill``: a classical matcher with its holes filled
+    along the row, the dense peer of the networks) or network checkpoints (``*.pt``)."""
     table1_gt_fraction: float = 0.05
     """Table 1: share of the GT pixels given to guided networks as hints (the paper: 5%)."""
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)

@@ -32,7 +32,7 @@ def evaluate_sample(sample: StereoSample, config: EvaluationConfig, seed: int, m
     gt = sample.disparity
     passive = rgb_to_grey(sample.right)
     dense = degrade_like_msl(gt, seed)
-    hints = sample_hints(dense, config.pipeline.hint_fraction, seed)
+    hints = sample_hints(dense, config.pipeline.hint_fraction, seed, config.pipeline.hint_grid)
     none = np.full_like(gt, np.nan)
     nd = disparity_range(config.num_disparities or sample.num_disparities)
     out: dict = {}

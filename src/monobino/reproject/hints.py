@@ -6,13 +6,15 @@ import cv2
 import numpy as np
 
 
-def sample_hints(disparity: np.ndarray, fraction: float = 0.1, seed: int = 0) -> np.ndarray:
+def sample_hints(disparity: np.ndarray, fraction: float = 0.1, seed: int = 0, grid: int = 1) -> np.ndarray:
     """Keep a random ``fraction`` of the valid pixels of a dense hint map (the paper keeps 10%).
 
     Args:
         disparity: (H, W) float32 hint disparity ``d'_m``, pixels, NaN = none.
         fraction: in [0, 1], share of the valid pixels kept.
         seed: sampling seed.
+        grid: then keep only the hints on every ``grid``-th row and column (8 = the paper's
+            protocol, in which only every 8th pixel of the sampled hints reaches a 1/8 cost volume).
 
     Returns:
         (H, W) float32, NaN except at the kept pixels.
@@ -24,6 +26,10 @@ def sample_hints(disparity: np.ndarray, fraction: float = 0.1, seed: int = 0) ->
     keep = rng.choice(valid, size=int(round(fraction * len(valid))), replace=False) if len(valid) else valid
     out = np.full(disparity.shape, np.nan, np.float32)
     out.flat[keep] = disparity.flat[keep]
+    if grid > 1:
+        on_grid = np.zeros(disparity.shape, bool)
+        on_grid[::grid, ::grid] = True
+        out[~on_grid] = np.nan
     return out
 
 

@@ -60,7 +60,10 @@ class TrainConfig:
     out: Path = Path("runs/raft-small")
     """Run folder: checkpoint.pt (resumed automatically), model.pt, log.csv, config.txt."""
     data: tuple[str, ...] = ("sim:half",)
-    """Data sources: ``sim:half`` / ``sim:full`` / ``sim:RIG.yaml`` (simulator on the fly, endless), a
+    """Data sources, drawn from with equal probability (repeat one to weight it): ``procedural``
+    (textured layers at slanted disparities, endless: teaches matching; ``procedural:D`` with
+    disparities up to D px), ``sim:half`` / ``sim:full`` /
+    ``sim:RIG.yaml`` (simulator on the fly, endless), a
     folder of capture folders with ground truth (``captures:PATH`` or ``PATH``), or a public dataset
     ``sceneflow:`` / ``irs:`` / ``middlebury2005:`` / ``middlebury2006:`` / ``middlebury2014:`` /
     ``kitti2012:`` / ``kitti2015:`` / ``eth3d:`` + PATH (right image as grey IR, speckles added by the
@@ -99,6 +102,9 @@ class TrainConfig:
     """Where structured-light hints of capture folders are cached (default: OUT/cache)."""
     export_half: bool = True
     """Store model.pt's weights as float16 (half the size to ship)."""
+    init_weights: Path | None = None
+    """Start a new run from this model file's weights (same network config; e.g. a bundled model,
+    to continue its training with a fresh optimiser)."""
 
 
     def resume_key(self) -> str:
@@ -107,7 +113,7 @@ class TrainConfig:
         (threads, workers, device, logging, export)."""
         d = dataclasses.asdict(self)
         for name in ("out", "steps", "workers", "threads", "device", "log_every", "checkpoint_every", "cache_dir",
-                     "export_half"):
+                     "export_half", "init_weights"):
             d.pop(name)
         return json.dumps(d, sort_keys=True, default=str)
 

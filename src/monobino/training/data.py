@@ -117,12 +117,22 @@ class DatasetSource:
 
 
 def open_source(spec: str, seed: int = 0, cache: Path | None = None, msl: MSLConfig = MSLConfig()):
-    """``sim:half`` / ``sim:full`` / ``sim:RIG.yaml`` (simulator on the fly), a dataset as ``KIND:PATH``
+    """``procedural`` or ``procedural:D`` (:mod:`monobino.training.procedural`; D: the largest disparity), ``sim:half`` / ``sim:full`` / ``sim:RIG.yaml`` (simulator on the fly), a dataset as ``KIND:PATH``
     (:data:`monobino.datasets.READERS`: ``sceneflow:``, ``irs:``, ``kitti2015:``, …; ``captures:PATH``
     or just ``PATH`` is a folder of capture folders, with structured light run on them)."""
     from monobino.datasets import is_dataset_spec, open_dataset
 
     kind, _, rest = spec.partition(":")
+    if kind == "procedural":
+        from monobino.training.procedural import ProceduralConfig, ProceduralSource
+
+        if not rest:
+            return ProceduralSource(seed)
+        try:
+            d_max = float(rest)
+        except ValueError:
+            raise MonobinoError(f"--data: {spec!r}: procedural:D takes the largest disparity D in pixels") from None
+        return ProceduralSource(seed, ProceduralConfig(max_disparity=(d_max,)))
     if kind == "sim":
         return SimulatorSource(rest or "half", seed, msl)
     if is_dataset_spec(spec):

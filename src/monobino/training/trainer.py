@@ -115,6 +115,14 @@ def _resume(state: TrainState, cfg: TrainConfig, ckpt_path: Path) -> None:
     state.step, state.seconds_before = int(ckpt["step"]), float(ckpt.get("seconds", 0.0))
 
 
+def _init_from(state: TrainState, cfg: TrainConfig) -> None:
+    ckpt = read_checkpoint(cfg.init_weights)
+    if ckpt["config"] != cfg.network:
+        raise MonobinoError(f"--init-weights: {cfg.init_weights} holds another network ({ckpt['config']}); "
+                            "pass the same --network settings")
+    state.model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ckpt["state_dict"].items()})
+
+
 def _data(cfg: TrainConfig, rank: int, step: int):
     cache = cfg.cache_dir or Path(cfg.out) / "cache"
     # A resumed run continues with fresh data rather than replaying the pairs it has seen.
@@ -167,6 +175,8 @@ def train(cfg: TrainConfig, progress: bool = True) -> Path:
     state = _build(cfg, device)
     if ckpt_path.exists():
         _resume(state, cfg, ckpt_path)
+    elif cfg.init_weights is not None:
+        _init_from(state, cfg)
     if world > 1:
         state.ddp = DistributedDataParallel(state.model)
     loader = _data(cfg, rank, state.step)

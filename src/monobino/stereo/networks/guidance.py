@@ -8,32 +8,37 @@ import torch
 import torch.nn.functional as F
 
 
-def downsample_hints(hints: torch.Tensor, factor: int) -> torch.Tensor:
-    """Bring sparse hints to a ``factor``-times coarser grid, validity-aware.
+def downsample_hints(hints: torch.Tensor, factor: int, max_spread: float = 1.0) -> torch.Tensor:
+    """Bring sparse hints to a ``factor``-times coarser grid without mixing surfaces.
 
-    Each coarse pixel takes the mean of the valid hints in its ``factor × factor`` block, divided by
-    ``factor`` (a resize by ``s`` along u multiplies disparity by ``s``); a block without any valid
-    hint stays a hole. Holes never average into values.
+    Each coarse pixel takes the nearest surface among the valid hints of its ``factor × factor``
+    block (the largest disparity: at a depth edge the foreground covers the block's centre as often
+    as not, and a mean would lie on neither surface), divided by ``factor`` (a resize by ``s`` along
+    u multiplies disparity by ``s``). A block whose hints disagree by more than ``max_spread``
+    coarse pixels straddles an edge and gives no hint; a block without hints stays a hole.
 
     Args:
         hints: (B, 1, H, W) float, disparity in pixels of the input grid; NaN = no hint.
         factor: integer downsampling factor; ``H`` and ``W`` must be multiples of it.
+        max_spread: largest disagreement kept, pixels of the coarse grid.
 
     Returns:
         (B, 1, H / factor, W / factor) float, disparity in pixels of the coarse grid; NaN = no hint.
 
-    >>> h = torch.full((1, 1, 4, 4), float("nan")); h[0, 0, 0, 0] = 8.0; h[0, 0, 1, 1] = 12.0
+    >>> h = torch.full((1, 1, 4, 4), float("nan")); h[0, 0, 0, 0] = 8.0; h[0, 0, 1, 1] = 9.0
+    >>> h[0, 0, 2, 2] = 8.0; h[0, 0, 3, 3] = 40.0
     >>> downsample_hints(h, 2)[0, 0].tolist()
-    [[5.0, nan], [nan, nan]]
+    [[4.5, nan], [nan, nan]]
     """
     if factor == 1:
         return hints
     valid = torch.isfinite(hints)
-    values = torch.where(valid, hints, torch.zeros_like(hints))
-    total = F.avg_pool2d(values, factor) * factor * factor
-    count = F.avg_pool2d(valid.to(hints.dtype), factor) * factor * factor
-    mean = total / count.clamp_min(1.0) / factor
-    return torch.where(count > 0.5, mean, torch.full_like(mean, float("nan")))
+    big = torch.finfo(hints.dtype).max
+    near = F.max_pool2d(torch.where(valid, hints, torch.full_like(hints, -big)), factor)
+    far = -F.max_pool2d(torch.where(valid, -hints, torch.full_like(hints, -big)), factor)
+    ok = F.max_pool2d(valid.to(hints.dtype), factor) > 0.5
+    ok &= (near - far) <= max_spread * factor
+    return torch.where(ok, near / factor, torch.full_like(near, float("nan")))
 
 
 def gsm_factor(hints: torch.Tensor, disparities: torch.Tensor, lam: float, sigma: float) -> torch.Tensor:
