@@ -177,3 +177,33 @@ def test_network_disparity_pads_and_crops_odd_sizes():
         ht = pad_to(torch.from_numpy(hints)[None, None], div, NAN)
         ref = model(pad_to(image_tensor(left), div), pad_to(image_tensor(right), div), ht)[-1][0, 0, :37, :70]
     np.testing.assert_allclose(d, ref.clamp_min(0).numpy(), atol=1e-5)
+
+
+def test_a_classical_start_is_where_the_updates_begin():
+    import dataclasses
+
+    model = build_model(dataclasses.replace(PRESETS["raft"]["tiny"], start="classical")).eval()
+    with torch.no_grad():
+        model.update.disp_head[-1].weight.zero_()  # no update at all: the output is the start
+        model.update.disp_head[-1].bias.zero_()
+        left, right = torch.rand(1, 3, 32, 64), torch.rand(1, 3, 32, 64)
+        out = model(left, right, start=torch.full((1, 1, 32, 64), 8.0))[-1]
+        torch.testing.assert_close(out, torch.full_like(out, 8.0))  # convex upsampling keeps a constant
+        assert torch.allclose(model(left, right)[-1], torch.zeros_like(out))  # no start: zero
+
+
+def test_the_classical_start_uses_structured_light_where_it_answers():
+    from monobino.stereo.start import classical_start
+
+    rng = np.random.default_rng(0)
+    import cv2
+
+    left = cv2.GaussianBlur(rng.random((48, 160)).astype(np.float32), (0, 0), 1.0)
+    right = np.roll(left, -6, axis=1)
+    sgbm_start = classical_start(left, right, 32)
+    assert np.isfinite(sgbm_start).all() and np.median(np.abs(sgbm_start[:, 40:] - 6)) < 0.3
+    dense = np.full(left.shape, np.nan, np.float32)
+    dense[:, ::2] = 11.0  # half the pixels answered by structured light: it wins, its holes filled
+    np.testing.assert_array_equal(classical_start(left, right, 32, dense), np.full(left.shape, 11.0, np.float32))
+    dense[:, 2:] = np.nan  # too few structured-light pixels: SGBM gives the start
+    np.testing.assert_array_equal(classical_start(left, right, 32, dense), sgbm_start)

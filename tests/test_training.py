@@ -213,7 +213,7 @@ def test_procedural_pairs_have_exact_gt_and_are_deterministic():
     assert (a.rights["speckled"] >= a.rights["passive"] - 1e-6).all() and np.isfinite(a.msl_hints["speckled"]).any()
 
 
-def test_a_short_run_on_procedural_pairs_learns_to_match(tmp_path):
+def test_a_short_run_on_procedural_pairs_learns_to_match(tmp_path, tiny_capture_dir):
     from monobino.stereo.networks import network_disparity
     from monobino.training.procedural import ProceduralConfig, procedural_pair
 
@@ -230,5 +230,12 @@ def test_a_short_run_on_procedural_pairs_learns_to_match(tmp_path):
     from monobino.stereo.networks import build_model
 
     before = epe(build_model(cfg.network).eval())
-    after = epe(load_model(train(cfg, progress=False)))
+    model_path = train(cfg, progress=False)
+    after = epe(load_model(model_path))
     assert after < 0.6 * before, (before, after)
+    # The checkpoint trained here runs through ``monobino run``, dense and finite.
+    from monobino.cli import main
+    from monobino.io.images import read_pfm
+
+    assert main(["run", str(tiny_capture_dir), "--out", str(tmp_path / "out"), "--method", str(model_path)]) == 0
+    assert np.isfinite(read_pfm(tmp_path / "out" / "disparity.pfm")).mean() > 0.99

@@ -20,6 +20,7 @@ from monobino.reproject import (MIN_DEPTH_M, depth_to_disparity, disparity_range
 from monobino.rig import Rectification, rectification
 from monobino.stereo import GuidedSGMConfig, SGBMConfig, guided_sgm_disparity, sgbm_disparity
 from monobino.stereo.fill import FILL_SUFFIX, fill_holes
+from monobino.stereo.start import classical_start
 from monobino.structured_light import MSLConfig, MSLResult, msl_depth
 
 MODELS_DIR = Path(__file__).parent / "models"
@@ -132,7 +133,7 @@ def msl_hints(ir: np.ndarray, capture: Capture, rect: Rectification, config: MSL
 
 
 def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.ndarray, num_disparities: int,
-                    config: PipelineConfig = PipelineConfig()) -> np.ndarray:
+                    config: PipelineConfig = PipelineConfig(), dense_hints: np.ndarray | None = None) -> np.ndarray:
     """Run a stereo matcher (not ``msl``) on a rectified pair.
 
     Args:
@@ -142,18 +143,23 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
         hints: (H, W) float32 sparse hint disparity, pixels, NaN = none; unguided methods ignore it.
         num_disparities: search range of the classical matchers (a multiple of 16).
         config: settings.
+        dense_hints: (H, W) float32 dense structured-light disparity ``d'_m`` (before sampling), for
+            networks that start from a classical estimate; None: projector off.
 
     Returns:
         (H, W) float32 disparity, pixels, NaN = none.
     """
     if method.endswith(FILL_SUFFIX):
         return fill_holes(match_rectified(method.removesuffix(FILL_SUFFIX), left, right, hints, num_disparities, config))
+    grey = rgb_to_grey(left)
     if is_network(method):
         from monobino.stereo.networks import network_disparity
 
         model, guided, device = _network(method, config.device)
-        return network_disparity(model, left, right, hints if guided else None, device)
-    grey = rgb_to_grey(left)
+        start = None
+        if getattr(model.config, "start", "zero") == "classical":
+            start = classical_start(grey, right, num_disparities, dense_hints)
+        return network_disparity(model, left, right, hints if guided else None, device, start)
     if method == "sgbm":
         return sgbm_disparity(grey, right, num_disparities, config.sgbm)
     if method == "guided-sgm":
@@ -192,7 +198,7 @@ def run_pipeline(capture: Capture, method: str = METHODS[0], config: PipelineCon
         disp_rect = hint_dense
     else:
         disp_rect = match_rectified(method, rect.rectify_rgb(capture.rgb), rect.rectify_ir(ir), hints,
-                                    rig_disparity_range(rect, config.min_depth_m), config)
+                                    rig_disparity_range(rect, config.min_depth_m), config, hint_dense)
     depth_rect = disparity_to_depth(disp_rect, rect.baseline_m, rect.focal_px)
     return DepthResult(
         method=method,

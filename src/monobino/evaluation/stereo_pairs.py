@@ -44,7 +44,9 @@ def evaluate_sample(sample: StereoSample, config: EvaluationConfig, seed: int, m
             if method == "msl":
                 disp, missing = cond_dense, "skip"
             else:
-                disp, missing = match_rectified(method, sample.left, right, cond_hints, nd, config.pipeline), "count"
+                disp = match_rectified(method, sample.left, right, cond_hints, nd, config.pipeline,
+                                       cond_dense if cond == "on" else None)
+                missing = "count"
             out[cond][method_label(method)] = subset_sums(disp, gt, no_hint, missing)
             if maps_dir is not None:
                 write_image(maps_dir / f"{sample.name}_{method_label(method)}_{CONDITION_NAMES[cond]}.png",

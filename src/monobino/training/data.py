@@ -21,6 +21,7 @@ from monobino.rig.presets import PRESETS, preset
 from monobino.rig.rigfile import load_rig
 from monobino.simulate.modified_right import ModifyConfig, modify_right
 from monobino.simulate.render import SimConfig, render_reference, simulate_capture
+from monobino.stereo.start import classical_start
 from monobino.structured_light import MSLConfig
 from monobino.training.augment import augment_pair
 from monobino.training.config import AugmentConfig, HintConfig
@@ -154,10 +155,15 @@ def _hints_for(pair: TrainingPair, key: str, cfg: HintConfig, rng: np.random.Gen
     return sample_hints(pair.msl_hints[key], cfg.msl_fraction, int(rng.integers(1 << 31)))
 
 
+START_NUM_DISPARITIES = 128
+"""SGBM's search range when a classical start is computed for a training crop (never from the GT)."""
+
+
 class StereoTrainingSet(IterableDataset):
     """Endless stream of augmented crops as tensors: ``left`` (3, h, w), ``right`` (3, h, w) in [0, 1],
     ``disparity`` (1, h, w) pixels (0 where unknown), ``valid`` (1, h, w) bool, ``hints`` (1, h, w)
-    pixels, NaN = none.
+    pixels, NaN = none, and with ``start`` also ``start`` (1, h, w): the classical estimate a
+    classical-start network refines (:func:`monobino.stereo.start.classical_start`).
 
     Args:
         sources: objects with ``sample(rng) -> TrainingPair`` (:func:`open_source`).
@@ -165,12 +171,15 @@ class StereoTrainingSet(IterableDataset):
         hints: G settings.
         augment: augmentation.
         seed: stream seed; each DataLoader worker and DDP rank must pass a different one.
+        start: also compute the classical start of each crop.
     """
 
-    def __init__(self, sources: list, mix: str, hints: HintConfig, augment: AugmentConfig, seed: int):
+    def __init__(self, sources: list, mix: str, hints: HintConfig, augment: AugmentConfig, seed: int,
+                 start: bool = False):
         if mix not in MIXES:
             raise MonobinoError(f"--mix: unknown '{mix}' (choose from {', '.join(MIXES)})")
         self.sources, self.mix, self.hints, self.augment, self.seed = sources, mix, hints, augment, seed
+        self.start = start
 
     def item(self, rng: np.random.Generator) -> dict[str, torch.Tensor]:
         """One training crop drawn with ``rng``."""
@@ -179,16 +188,22 @@ class StereoTrainingSet(IterableDataset):
         if not keys:
             raise MonobinoError(f"--mix {self.mix}: a training pair has no {' or '.join(MIXES[self.mix])} right image")
         key = keys[int(rng.integers(len(keys)))]
-        hints = _hints_for(pair, key, self.hints, rng)
-        left, right, disp, hints = augment_pair(pair.left, pair.rights[key], pair.disparity, hints, self.augment, rng)
+        # The dense structured light is cropped and scaled with the images; hints are sampled after.
+        left, right, disp, dense = augment_pair(pair.left, pair.rights[key], pair.disparity, pair.msl_hints[key],
+                                                self.augment, rng)
+        hints = _hints_for(TrainingPair(left, {key: right}, disp, {key: dense}), key, self.hints, rng)
         valid = np.isfinite(disp) & (disp > 0)
-        return {
+        out = {
             "left": torch.from_numpy(left).permute(2, 0, 1).contiguous(),
             "right": torch.from_numpy(right)[None].expand(3, -1, -1).contiguous(),
             "disparity": torch.from_numpy(np.where(valid, disp, 0).astype(np.float32))[None],
             "valid": torch.from_numpy(valid)[None],
             "hints": torch.from_numpy(hints)[None],
         }
+        if self.start:
+            start = classical_start(rgb_to_grey(left), right, START_NUM_DISPARITIES, dense if key == "speckled" else None)
+            out["start"] = torch.from_numpy(start)[None]
+        return out
 
     def __iter__(self):
         info = get_worker_info()

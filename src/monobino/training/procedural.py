@@ -28,7 +28,7 @@ class ProceduralConfig:
     """(height, width) of a pair, pixels (at least the training crop)."""
     layers: tuple[int, int] = (5, 15)
     """Range of the number of shapes in front of the background."""
-    max_disparity: tuple[float, ...] = (32.0, 64.0, 128.0, 192.0)
+    max_disparity: tuple[float, ...] = (32.0, 64.0, 96.0, 128.0)
     """A pair's largest disparity is drawn from these, pixels (large ones are what real pairs lack
     most in a CPU-sized training set)."""
     max_slant: float = 0.15

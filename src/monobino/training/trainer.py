@@ -116,11 +116,13 @@ def _resume(state: TrainState, cfg: TrainConfig, ckpt_path: Path) -> None:
 
 
 def _init_from(state: TrainState, cfg: TrainConfig) -> None:
+    # Settings that do not change the weights (iterations, the start) may differ; the layers may not.
     ckpt = read_checkpoint(cfg.init_weights)
-    if ckpt["config"] != cfg.network:
+    try:
+        state.model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ckpt["state_dict"].items()})
+    except RuntimeError:
         raise MonobinoError(f"--init-weights: {cfg.init_weights} holds another network ({ckpt['config']}); "
-                            "pass the same --network settings")
-    state.model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ckpt["state_dict"].items()})
+                            "pass its --network settings") from None
 
 
 def _data(cfg: TrainConfig, rank: int, step: int):
@@ -128,7 +130,8 @@ def _data(cfg: TrainConfig, rank: int, step: int):
     # A resumed run continues with fresh data rather than replaying the pairs it has seen.
     stream_seed = cfg.seed * 1_000_003 + rank * 7919 + step
     sources = [open_source(s, stream_seed, cache) for s in cfg.data]
-    dataset = StereoTrainingSet(sources, cfg.mix, cfg.hints, cfg.augment, stream_seed)
+    dataset = StereoTrainingSet(sources, cfg.mix, cfg.hints, cfg.augment, stream_seed,
+                                start=getattr(cfg.network, "start", "zero") == "classical")
     return iter(DataLoader(dataset, batch_size=cfg.batch_size, num_workers=cfg.workers,
                            persistent_workers=cfg.workers > 0))
 
@@ -146,7 +149,8 @@ def _export(state: TrainState, cfg: TrainConfig, path: Path) -> None:
 def train_step(state: TrainState, cfg: TrainConfig, batch: dict[str, torch.Tensor]) -> dict[str, float]:
     """One optimiser step on ``batch`` (tensors on the model's device); returns loss, EPE and Bad2."""
     hints = batch["hints"] if cfg.hints.guided else None
-    preds = state.ddp(batch["left"], batch["right"], hints)
+    extra = {"start": batch["start"]} if "start" in batch else {}
+    preds = state.ddp(batch["left"], batch["right"], hints, **extra)
     loss, metrics = sequence_loss(preds, batch["disparity"], batch["valid"], cfg.gamma, cfg.network.max_disparity_px)
     if not torch.isfinite(loss):
         raise MonobinoError(f"training diverged at step {state.step} (loss {float(loss)}); lower --lr")

@@ -4,6 +4,7 @@ CLI can list every field cheaply). A checkpoint stores its config, so it rebuild
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 from monobino.stereo.gsm import GSMConfig
 
@@ -36,6 +37,10 @@ class RAFTStereoConfig:
     """GRU iterations in training."""
     test_iters: int = 8
     """GRU iterations at inference."""
+    start: Literal["zero", "classical"] = "zero"
+    """Where the updates start: ``zero`` (the paper's networks: the whole search is learned) or
+    ``classical`` (:func:`monobino.stereo.start.classical_start`: structured light where it
+    answers, SGBM elsewhere, holes filled), so the network learns corrections and filling."""
     gsm: GSMConfig = field(default_factory=GSMConfig)
     """Guidance in the cost volume (σ in pixels of the feature grid)."""
 

@@ -23,7 +23,7 @@ def pad_to(t: torch.Tensor, divisor: int, value: float = 0.0) -> torch.Tensor:
 
 @torch.no_grad()
 def network_disparity(model: nn.Module, left: np.ndarray, right: np.ndarray, hints: np.ndarray | None = None,
-                      device: str | torch.device = "cpu") -> np.ndarray:
+                      device: str | torch.device = "cpu", start: np.ndarray | None = None) -> np.ndarray:
     """Disparity of a rectified pair from a trained network.
 
     Args:
@@ -32,6 +32,7 @@ def network_disparity(model: nn.Module, left: np.ndarray, right: np.ndarray, hin
         right: (H, W) or (H, W, 3) float32 in [0, 1], rectified right (IR) image.
         hints: (H, W) float32 hint disparity, pixels, NaN = none; None or all-NaN = passive.
         device: where to run.
+        start: (H, W) float32 disparity to start from, pixels (classical-start networks only).
 
     Returns:
         (H, W) float32 disparity ``d = x_left - x_right``, pixels, dense.
@@ -43,5 +44,8 @@ def network_disparity(model: nn.Module, left: np.ndarray, right: np.ndarray, hin
     ht = None
     if hints is not None and np.isfinite(hints).any():
         ht = pad_to(torch.from_numpy(hints.astype(np.float32))[None, None].to(device), div, float("nan"))
-    out = model(lt, rt, ht)[-1]
+    kw = {}
+    if start is not None:
+        kw["start"] = pad_to(torch.from_numpy(start.astype(np.float32))[None, None].to(device), div)
+    out = model(lt, rt, ht, **kw)[-1]
     return out[0, 0, :h, :w].clamp_min(0).cpu().numpy().astype(np.float32)

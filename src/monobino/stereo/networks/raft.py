@@ -27,7 +27,8 @@ def convex_upsample(disparity: torch.Tensor, mask: torch.Tensor, factor: int) ->
     """
     b, _, h, w = disparity.shape
     mask = torch.softmax(mask.view(b, 1, 9, factor, factor, h, w), dim=2)
-    patches = F.unfold(factor * disparity, 3, padding=1).view(b, 1, 9, 1, 1, h, w)
+    # Replicated borders: zero padding would pull the border pixels towards disparity 0 (infinitely far).
+    patches = F.unfold(F.pad(factor * disparity, (1, 1, 1, 1), mode="replicate"), 3).view(b, 1, 9, 1, 1, h, w)
     up = (mask * patches).sum(dim=2).permute(0, 1, 4, 2, 5, 3)
     return up.reshape(b, 1, h * factor, w * factor)
 
@@ -62,9 +63,11 @@ class RAFTStereo(nn.Module):
         self.update = UpdateBlock(c.hidden_dim, c.corr_levels * (2 * c.corr_radius + 1), c.gru_levels, self.factor)
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, hints: torch.Tensor | None = None,
-                iters: int | None = None, sequence: bool | None = None) -> list[torch.Tensor]:
+                iters: int | None = None, sequence: bool | None = None,
+                start: torch.Tensor | None = None) -> list[torch.Tensor]:
         """``sequence`` (default: in training) upsamples every iteration for the sequence loss;
-        otherwise the list holds only the final estimate."""
+        otherwise the list holds only the final estimate. ``start``: (B, 1, H, W) disparity in
+        pixels to start the updates from (a ``classical``-start network; None: zero)."""
         c = self.config
         iters = iters or (c.train_iters if self.training else c.test_iters)
         sequence = self.training if sequence is None else sequence
@@ -87,6 +90,8 @@ class RAFTStereo(nn.Module):
             nets.append(torch.tanh(net))
             ctxs.append(gates(torch.relu(inp)).split(c.hidden_dim, dim=1))
         disparity = torch.zeros_like(fmaps[:b, :1])
+        if start is not None:
+            disparity = F.avg_pool2d(torch.nan_to_num(start), self.factor) / self.factor
         predictions = []
         for i in range(iters):
             disparity = disparity.detach()
