@@ -1,4 +1,4 @@
-"""The ``monobino`` command line: demo, run, simulate, evaluate, train, modify, spacetime, rig."""
+"""The ``monobino`` command line: demo, run, simulate, evaluate, train, modify, spacetime, rig, view."""
 
 from __future__ import annotations
 
@@ -29,9 +29,11 @@ class RunArgs:
     """Depth for one capture folder, aligned with its RGB image."""
 
     capture: tyro.conf.Positional[Path]
-    """Capture folder (rgb.png, ir.png, reference.png, rig.yaml)."""
+    """Capture folder (rgb.png, ir.png, reference.png, rig.yaml), or a folder of capture folders
+    (each gets OUT/NAME/ and OUT/index.html links their reports; a bad capture is reported and skipped)."""
     out: Path
-    """Output folder (replaced atomically: a failed run leaves an earlier result untouched)."""
+    """Output folder (replaced atomically: a failed run leaves an earlier result untouched); it
+    holds report.html, the page to look at first."""
     method: str | None = None
     """Matcher: raft-om-g (the bundled guided network, the default), raft-om / raft-m / raft-o (bundled
     unguided networks), guided-sgm, sgbm, msl, or a network checkpoint (.pt) from ``monobino train``."""
@@ -138,17 +140,59 @@ class RigArgs:
     """Validate this rig file and summarise it."""
 
 
-def cmd_run(args: RunArgs) -> None:
-    from monobino.io.capture import read_capture
-    from monobino.io.results import write_result
-    from monobino.pipeline import METHODS, run_pipeline
+@dataclass(frozen=True)
+class ViewArgs:
+    """The coloured point cloud of a result and the camera frusta in the browser (needs the [view] extra)."""
 
-    capture = read_capture(args.capture)
+    result: tyro.conf.Positional[Path]
+    """A folder written by ``monobino run`` (cloud.ply, rig.yaml)."""
+    host: str = "127.0.0.1"
+    """Address to serve on (0.0.0.0 to reach it from another machine)."""
+    port: int = 8080
+    """Port to serve on."""
+    seconds: float | None = None
+    """Stop after this many seconds (default: until Ctrl-C)."""
+
+
+def cmd_view(args: ViewArgs) -> None:
+    from monobino.io.viewer import view_result
+
+    view_result(args.result, args.host, args.port, args.seconds)
+
+
+def cmd_run(args: RunArgs) -> None:
+    import time
+
+    from monobino.io.capture import find_captures, read_capture
+    from monobino.io.report import write_index
+    from monobino.io.results import write_result
+    from monobino.pipeline import METHODS, check_method, run_pipeline
+
     method = args.method or METHODS[0]
-    res = run_pipeline(capture, method, args.pipeline, projector=args.projector)
-    write_result(args.out, capture, res.disparity, res.depth_m, res.msl_depth_m, method)
-    valid = np.isfinite(res.disparity)
-    print(f"{method}: {100 * valid.mean():.1f}% of pixels with depth, structured light {100 * res.msl.density:.1f}%; wrote {args.out}")
+    check_method(method)
+    folders = find_captures(args.capture) if args.capture.is_dir() else [args.capture]
+    single = len(folders) == 1 and folders[0] == args.capture
+    done = []
+    for folder in tqdm(folders, desc="run", unit="capture", disable=single):
+        try:
+            capture = read_capture(folder)
+            t0 = time.perf_counter()
+            res = run_pipeline(capture, method, args.pipeline, projector=args.projector)
+            seconds = time.perf_counter() - t0
+        except MonobinoError as e:
+            if single:
+                raise
+            print(f"monobino: skipping {folder}: {e}", file=sys.stderr)
+            continue
+        out = args.out if single else args.out / folder.name
+        write_result(out, capture, res.disparity, res.depth_m, res.msl_depth_m, method, args.projector,
+                     {"pipeline (rectify, structured light, hints, matching)": seconds})
+        done.append((folder.name, f"{folder.name}/report.html", f"{100 * np.isfinite(res.depth_m).mean():.1f}%"))
+        print(f"{folder.name}: {method}: {100 * np.isfinite(res.disparity).mean():.1f}% of pixels with depth, "
+              f"structured light {100 * res.msl.density:.1f}%, {seconds:.2f} s; wrote {out}")
+    if not single:
+        write_index(args.out / "index.html", f"monobino run: {args.capture}", done)
+        print(f"{len(done)} of {len(folders)} captures; index in {args.out / 'index.html'}")
 
 
 def cmd_simulate(args: SimulateArgs) -> None:
@@ -273,6 +317,7 @@ COMMANDS = {
     "modify": (ModifyArgs, cmd_modify),
     "spacetime": (SpacetimeArgs, cmd_spacetime),
     "rig": (RigArgs, cmd_rig),
+    "view": (ViewArgs, cmd_view),
 }
 
 

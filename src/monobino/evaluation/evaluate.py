@@ -17,11 +17,13 @@ from tqdm import tqdm
 from monobino.atomic import atomic_write_text
 from monobino.errors import MonobinoError
 from monobino.evaluation.metrics import MetricSums
-from monobino.evaluation.tables import (CONDITIONS, cached_sums, markdown_table, markdown_table1, method_key,
-                                        method_label, pool_sums, pool_table1, subset_sums)
+from monobino.evaluation.tables import (CONDITIONS, DEPTH_EDGES, cached_sums, depth_binned_sums, markdown_table,
+                                        markdown_table1, method_key, method_label, pool_by_depth, pool_sums,
+                                        pool_table1, subset_sums)
 from monobino.io.capture import Capture, find_captures, read_capture
 from monobino.io.images import write_image
 from monobino.io.preview import error_map
+from monobino.io.report import link_if_exists, write_evaluation_report
 from monobino.pipeline import NETWORK_METHODS, DepthResult, PipelineConfig, check_method, is_network, run_pipeline
 from monobino.reproject import sample_hints
 from monobino.rig import rectification
@@ -84,6 +86,9 @@ def evaluate_capture(capture: Capture, config: EvaluationConfig, maps_dir: Path 
             msl = msls[cond] = res.msl
             if on_result is not None:
                 on_result(res, cond)
+            if cond == "on":
+                out.setdefault("by_depth", {})[method_label(method)] = depth_binned_sums(
+                    res.disparity, gt, capture.gt.depth_m, _missing_mode(method))
             no_hint = ~np.isfinite(res.rectification.to_original_rgb(res.hints))
             out[cond][method_label(method)] = subset_sums(res.disparity, gt, no_hint, _missing_mode(method))
             if maps_dir is not None:
@@ -138,4 +143,12 @@ def evaluate_folder(root: Path, out_dir: Path, config: EvaluationConfig = Evalua
     atomic_write_text(Path(out_dir) / "results.json", json.dumps(
         {"captures": [f.name for f in folders], "metrics": pooled, "table1": table1}, indent=2))
     atomic_write_text(Path(out_dir) / "results.md", md)
+    names = [f.name for f in folders]
+    write_evaluation_report(
+        Path(out_dir) / "report.html", f"monobino evaluation: {root}",
+        f"{len(folders)} captures; disparity metrics pooled over pixels; missing predictions of dense methods "
+        "count as 0 px, structured light (msl) is scored on the pixels it reports.",
+        pooled, labels, CONDITIONS, [(n, pool_sums([r])) for n, r in zip(names, records)],
+        lambda n, m, c: link_if_exists(out_dir, f"error_maps/{n}_{m}_projector-{c}.png"), table1,
+        pool_by_depth(records), DEPTH_EDGES)
     return pooled, md

@@ -12,9 +12,10 @@ from tqdm import tqdm
 from monobino.atomic import atomic_write_text
 from monobino.datasets.base import StereoDataset, StereoSample
 from monobino.evaluation.evaluate import EvaluationConfig
-from monobino.evaluation.tables import cached_sums, markdown_table, method_label, pool_sums, subset_sums
+from monobino.evaluation.tables import CONDITIONS, cached_sums, markdown_table, method_label, pool_sums, subset_sums
 from monobino.io.images import rgb_to_grey, write_image
 from monobino.io.preview import error_map
+from monobino.io.report import link_if_exists, write_evaluation_report
 from monobino.pipeline import check_method, match_rectified
 from monobino.reproject import degrade_like_msl, disparity_range, sample_hints
 from monobino.simulate.modified_right import ModifyConfig, modify_right
@@ -87,4 +88,10 @@ def evaluate_dataset(dataset: StereoDataset, out_dir: Path, config: EvaluationCo
           + markdown_table(pooled, "no_hint", labels) + "\n")
     atomic_write_text(out_dir / "results.json", json.dumps({"samples": names, "metrics": pooled}, indent=2))
     atomic_write_text(out_dir / "results.md", md)
+    write_evaluation_report(
+        out_dir / "report.html", f"monobino evaluation: {dataset.kind} under {dataset.root}",
+        f"{len(names)} pairs; 'on' = speckle-modified right image with hints from degraded GT, 'off' = the passive "
+        "pair; pooled over pixels, missing predictions count as 0 px.",
+        pooled, labels, CONDITIONS, [(n, pool_sums([r])) for n, r in zip(names, records)],
+        lambda n, m, c: link_if_exists(out_dir, f"error_maps/{n}_{m}_{CONDITION_NAMES[c]}.png"))
     return pooled, md

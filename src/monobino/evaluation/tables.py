@@ -17,6 +17,29 @@ from monobino.pipeline import MODELS_DIR, NETWORK_METHODS
 
 CONDITIONS = ("on", "off")
 """Projector on / off (on a dataset: the speckle-modified and the passive pair)."""
+DEPTH_EDGES = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 6.0]
+"""Depth bins of the plots against depth, metres."""
+
+
+def depth_binned_sums(disparity: np.ndarray, gt: np.ndarray, depth_m: np.ndarray, missing: str) -> list[dict]:
+    """Metric sums of one prediction in each :data:`DEPTH_EDGES` bin of the GT depth (metres)."""
+    out = []
+    for lo, hi in zip(DEPTH_EDGES[:-1], DEPTH_EDGES[1:]):
+        s = MetricSums()
+        s.add(disparity, gt, (depth_m >= lo) & (depth_m < hi), missing)
+        out.append(s.to_dict())
+    return out
+
+
+def pool_by_depth(per_sample: list[dict]) -> dict:
+    """Pool the ``"by_depth"`` entries of per-sample sums: ``{method: [bin sums]}``."""
+    table: dict = {}
+    for rec in per_sample:
+        for method, bins in rec.get("by_depth", {}).items():
+            acc = table.setdefault(method, [MetricSums() for _ in bins])
+            for a, b in zip(acc, bins):
+                a.merge(b)
+    return {m: [b.to_dict() for b in bins] for m, bins in table.items()}
 
 
 def subset_sums(disparity: np.ndarray, gt: np.ndarray, no_hint: np.ndarray, missing: str) -> dict:

@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 
 from monobino.atomic import atomic_write_bytes
+from monobino.errors import MonobinoError
 from monobino.rig.camera import PinholeCamera
 
 
@@ -53,13 +54,25 @@ def write_ply(path: str | Path, points: np.ndarray, colors: np.ndarray | None = 
 
 
 def read_ply(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
-    """Read a PLY written by :func:`write_ply` → points (N, 3) float32, colours (N, 3) uint8 or None."""
-    raw = Path(path).read_bytes()
-    end = raw.index(b"end_header\n") + len(b"end_header\n")
-    header = raw[:end].decode()
-    n = int(header.split("element vertex ")[1].split()[0])
+    """Read a PLY written by :func:`write_ply` → points (N, 3) float32, colours (N, 3) uint8 or None.
+
+    Raises:
+        MonobinoError: the file is missing or not such a PLY.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise MonobinoError(f"{path}: file not found")
+    raw = path.read_bytes()
+    try:
+        end = raw.index(b"end_header\n") + len(b"end_header\n")
+        header = raw[:end].decode()
+        n = int(header.split("element vertex ")[1].split()[0])
+    except (ValueError, IndexError, UnicodeDecodeError):
+        raise MonobinoError(f"{path}: not a binary PLY point cloud") from None
     has_color = "red" in header
     dtype = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")] + ([("r", "u1"), ("g", "u1"), ("b", "u1")] if has_color else [])
+    if len(raw) - end < n * np.dtype(dtype).itemsize:
+        raise MonobinoError(f"{path}: truncated PLY")
     rec = np.frombuffer(raw[end:], dtype=dtype, count=n)
     pts = np.stack([rec["x"], rec["y"], rec["z"]], axis=-1)
     cols = np.stack([rec["r"], rec["g"], rec["b"]], axis=-1) if has_color else None

@@ -10,16 +10,23 @@ from monobino.atomic import atomic_output_dir
 from monobino.io.capture import Capture
 from monobino.io.images import write_depth_png, write_image, write_pfm
 from monobino.io.pointcloud import depth_to_points, write_ply
+from monobino.evaluation.metrics import disparity_metrics
 from monobino.io.preview import colorize, error_map
+from monobino.io.report import colour_bar_uri, write_run_report
+from monobino.rig import save_rig
 
 
 def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m: np.ndarray,
-                 msl_depth_m: np.ndarray, method: str) -> None:
+                 msl_depth_m: np.ndarray, method: str, projector: str = "on",
+                 timings: dict[str, float] | None = None) -> None:
     """Write a method's result into ``out_dir`` as one atomic replacement of the folder.
 
     Files: ``disparity.pfm`` (float32, NaN = none), ``depth.png`` and ``msl_depth.png`` (uint16 mm,
     0 = none), ``disparity_preview.png``, ``depth_preview.png``, ``msl_depth_preview.png``,
-    ``cloud.ply`` (RGB-coloured points, metres), and ``error.png`` when the capture has ground truth.
+    ``cloud.ply`` (RGB-coloured points, metres), ``rig.yaml`` (the device, for ``monobino view``),
+    ``error.png`` when the capture has ground truth, and ``report.html``: every picture side by side
+    with colour bars in metres, the method, the rig, the timings (seconds) and, with ground truth,
+    the metrics.
     """
     gt = capture.gt.disparity if capture.gt is not None else None
     finite = disparity[np.isfinite(disparity)]
@@ -30,13 +37,35 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
         write_pfm(stage / "disparity.pfm", disparity)
         write_depth_png(stage / "depth.png", depth_m)
         write_depth_png(stage / "msl_depth.png", msl_depth_m)
-        write_image(stage / "disparity_preview.png", colorize(disparity, lo, hi))
-        z = depth_m[np.isfinite(depth_m)]
-        zlo, zhi = (np.percentile(z, [1, 99]) if z.size else (0.3, 5.0))
-        write_image(stage / "depth_preview.png", colorize(depth_m, zlo, zhi))
-        write_image(stage / "msl_depth_preview.png", colorize(msl_depth_m, zlo, zhi))
+        previews = {"disparity": colorize(disparity, lo, hi)}
+        # Depth colours span the disparity preview's range through eq. 2, so outliers do not squash them.
+        bf = capture.rig.stereo_baseline_m * capture.rig.rgb.fx
+        zlo, zhi = (bf / hi, bf / lo) if 0 < lo < hi else (0.3, 5.0)
+        previews |= {"depth": colorize(depth_m, zlo, zhi), "msl_depth": colorize(msl_depth_m, zlo, zhi)}
+        for name, img in previews.items():
+            write_image(stage / f"{name}_preview.png", img)
         points, valid = depth_to_points(depth_m, capture.rig.rgb)
         write_ply(stage / "cloud.ply", points, capture.rgb[valid])
+        save_rig(capture.rig, stage / "rig.yaml")
+        panels = [("RGB (left, reference view)", capture.rgb, None),
+                  (f"IR, projector {'on' if projector == 'on' else 'off'}", capture.ir if projector == "on" else capture.ir_off, None)]
+        if capture.ir_off is not None and projector == "on":
+            panels.append(("IR, projector off", capture.ir_off, None))
+        bar = colour_bar_uri(zlo, zhi, "depth, m")
+        panels += [("structured-light depth, moved into the RGB camera", previews["msl_depth"], bar),
+                   (f"depth: {method}", previews["depth"], bar),
+                   ("disparity", previews["disparity"], colour_bar_uri(lo, hi, "disparity, px"))]
+        metrics = None
         if gt is not None:
-            write_image(stage / "error.png", error_map(disparity, gt))
+            err = error_map(disparity, gt)
+            write_image(stage / "error.png", err)
+            panels.append(("error: green 0 → red ≥ 4 px, magenta = no prediction", err, None))
+            metrics = disparity_metrics(disparity, gt).as_dict()
+        w, h = capture.rig.image_size
+        facts = [("method", method), ("projector", projector),
+                 ("rig", f"{w}x{h}, stereo baseline {1000 * capture.rig.stereo_baseline_m:.2f} mm, projector baseline "
+                         f"{1000 * capture.rig.msl_baseline_m:.2f} mm, Z_ref {capture.rig.reference_distance_m} m"),
+                 ("pixels with depth", f"{100 * np.isfinite(depth_m).mean():.1f}%")]
+        facts += [(f"time: {k}", f"{v:.3f} s") for k, v in (timings or {}).items()]
+        write_run_report(stage / "report.html", f"monobino run: {capture.name or 'capture'}", panels, facts, metrics)
         (stage / "method.txt").write_text(method + "\n")

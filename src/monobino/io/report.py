@@ -1,0 +1,228 @@
+"""Self-contained HTML reports: one page per run (images embedded) and one per evaluation (tables,
+per-sample rows linking to the error maps, plots). They open from disk, with no network access."""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from monobino.atomic import atomic_write_text
+
+STYLE = """
+body { font-family: system-ui, sans-serif; margin: 1.5em; color: #222; }
+h1 { font-size: 1.4em; } h2 { font-size: 1.15em; margin-top: 1.6em; }
+.grid { display: flex; flex-wrap: wrap; gap: 12px; }
+figure { margin: 0; } figcaption { font-size: 0.85em; color: #555; }
+figure img.panel { max-width: 420px; height: auto; display: block; border: 1px solid #ccc; }
+figure img.bar { max-width: 420px; display: block; }
+figure img.plot { max-width: 1000px; height: auto; display: block; }
+table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0; }
+td, th { border: 1px solid #ccc; padding: 2px 6px; text-align: right; }
+th { background: #f3f3f3; } td:first-child, th:first-child { text-align: left; }
+"""
+"""The reports' stylesheet (inline, so a page is one file)."""
+
+_CHECK = """
+<script>
+// Marks the page once every image has loaded (or failed), so a headless browser can check it.
+window.addEventListener("load", () => {
+  const imgs = [...document.images];
+  document.body.dataset.images = imgs.length;
+  document.body.dataset.imagesBroken = imgs.filter(i => !(i.complete && i.naturalWidth > 0)).length;
+});
+</script>
+"""
+
+
+def png_uri(img: np.ndarray) -> str:
+    """A ``data:`` URI of a float image in [0, 1] ((H, W) or (H, W, 3) RGB) as 8-bit PNG."""
+    q = np.clip(np.rint(np.nan_to_num(img) * 255), 0, 255).astype(np.uint8)
+    ok, buf = cv2.imencode(".png", q[..., ::-1] if q.ndim == 3 else q)
+    if not ok:
+        raise OSError("PNG encoding failed")
+    return "data:image/png;base64," + base64.b64encode(buf.tobytes()).decode()
+
+
+def _figure_uri(fig) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100, bbox_inches="tight")
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def colour_bar_uri(vmin: float, vmax: float, label: str) -> str:
+    """A horizontal turbo colour bar from ``vmin`` to ``vmax`` (the previews' colour map) as a data URI."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(4.2, 0.45))
+    fig.colorbar(plt.cm.ScalarMappable(norm=plt.Normalize(vmin, vmax), cmap="turbo"), cax=ax, orientation="horizontal",
+                 label=label)
+    return _figure_uri(fig)
+
+
+def _page(title: str, body: str) -> str:
+    return (f"<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+            f"<style>{STYLE}</style></head><body>\n<h1>{html.escape(title)}</h1>\n{body}\n{_CHECK}</body></html>\n")
+
+
+def _figure(uri: str, caption: str, bar: str | None = None, cls: str = "panel") -> str:
+    bar_img = f"<img class='bar' src='{bar}' alt='colour bar'>" if bar else ""
+    return f"<figure><img class='{cls}' src='{uri}' alt='{html.escape(caption)}'>{bar_img}" \
+           f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+
+
+def _table(head: list[str], rows: list[list[str]], cls: str = "") -> str:
+    out = [f"<table class='{cls}'><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>"]
+    for r in rows:
+        out.append("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>")
+    return "\n".join(out) + "</table>"
+
+
+def link_if_exists(root: Path, rel: str) -> str | None:
+    """``rel`` if the file ``root / rel`` exists (a link a report may show), else None."""
+    return rel if (Path(root) / rel).exists() else None
+
+
+def fmt(x: float | None, pct: bool = False) -> str:
+    """A metric as the tables print it: 2 decimals for percentages, 3 for EPE, '-' for none."""
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    return f"{x:.2f}" if pct else f"{x:.3f}"
+
+
+def write_run_report(path: Path, title: str, panels: list[tuple[str, np.ndarray, str | None]],
+                     facts: list[tuple[str, str]], metrics: dict | None = None) -> None:
+    """Write ``report.html`` for one run.
+
+    Args:
+        path: the file to write (atomically).
+        title: page title.
+        panels: (caption, (H, W) or (H, W, 3) float image in [0, 1], colour-bar data URI or None).
+        facts: (name, value) rows: method, rig summary, timings.
+        metrics: against ground truth, :class:`~monobino.evaluation.metrics.DisparityMetrics` as a dict.
+    """
+    body = "<div class='grid'>" + "".join(_figure(png_uri(img), cap, bar) for cap, img, bar in panels) + "</div>"
+    body += "<h2>Run</h2>" + _table(["", ""], [[html.escape(k), html.escape(v)] for k, v in facts], "facts")
+    if metrics is not None:
+        body += "<h2>Against the ground truth</h2>" + _table(
+            ["EPE px", "Bad0.5 %", "Bad1 %", "Bad2 %", "density %"],
+            [[fmt(metrics["epe"]), fmt(metrics["bad_0_5"], True), fmt(metrics["bad_1"], True),
+              fmt(metrics["bad_2"], True), fmt(metrics["density"], True)]], "metrics")
+    atomic_write_text(path, _page(title, body))
+
+
+def table2_html(pooled: dict, subset: str, methods: tuple[str, ...], conditions: tuple[str, ...]) -> str:
+    """The Table-2 layout as HTML (same numbers and rounding as the markdown table)."""
+    head = ["method"] + [f"{name} ({c})" for c in conditions
+                         for name in ("EPE", "Bad0.5 %", "Bad1 %", "Bad2 %", "density %")]
+    rows = []
+    for m in methods:
+        row = [html.escape(m)]
+        for c in conditions:
+            r = pooled.get(subset, {}).get(m, {}).get(c)
+            row += ["-"] * 5 if r is None else [fmt(r["epe"]), fmt(r["bad_0_5"], True), fmt(r["bad_1"], True),
+                                                 fmt(r["bad_2"], True), fmt(r["density"], True)]
+        rows.append(row)
+    return _table(head, rows, f"table2 {subset}")
+
+
+def _bad_curve_uri(pooled: dict, methods: tuple[str, ...], conditions: tuple[str, ...]) -> str:
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(conditions), figsize=(5 * len(conditions), 3.2), squeeze=False)
+    for ax, c in zip(axes[0], conditions):
+        for m in methods:
+            r = pooled.get("all", {}).get(m, {}).get(c)
+            if r is not None and not math.isnan(r["bad_2"]):
+                ax.plot([0.5, 1, 2], [r["bad_0_5"], r["bad_1"], r["bad_2"]], marker="o", label=m)
+        ax.set(xlabel="threshold x, px", ylabel="Bad x, %", title=f"projector {c}", ylim=(0, 100), xticks=[0.5, 1, 2])
+        ax.grid(alpha=0.3)
+    axes[0][-1].legend(fontsize=7, loc="upper right")
+    return _figure_uri(fig)
+
+
+def _by_depth_uri(by_depth: dict, edges: list[float]) -> str:
+    """EPE against depth per method (projector on), and structured light's density against depth."""
+    plt = _pyplot()
+    centres = [(a + b) / 2 for a, b in zip(edges[:-1], edges[1:])]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.2))
+    for m, bins in by_depth.items():
+        epe = [b["abs_err"] / b["n_scored"] if b["n_scored"] else np.nan for b in bins]
+        ax1.plot(centres, epe, marker="o", label=m)
+        if m == "msl":
+            ax2.plot(centres, [100 * b["n_pred"] / b["n_gt"] if b["n_gt"] else np.nan for b in bins], marker="o")
+    ax1.set(xlabel="depth, m", ylabel="EPE, px", title="error against depth (projector on)")
+    ax1.set_yscale("symlog", linthresh=1.0)
+    ax1.grid(alpha=0.3)
+    ax1.legend(fontsize=7)
+    ax2.set(xlabel="depth, m", ylabel="density, %", title="structured light: density against depth", ylim=(0, 100))
+    ax2.grid(alpha=0.3)
+    return _figure_uri(fig)
+
+
+def write_evaluation_report(path: Path, title: str, intro: str, pooled: dict, methods: tuple[str, ...],
+                            conditions: tuple[str, ...], samples: list[tuple[str, dict]], map_name,
+                            table1: dict | None = None, by_depth: dict | None = None,
+                            depth_edges: list[float] | None = None) -> None:
+    """Write ``report.html`` beside an evaluation's ``results.md``.
+
+    Args:
+        path: the file to write (atomically).
+        title, intro: heading and a sentence on what was evaluated.
+        pooled: :func:`~monobino.evaluation.tables.pool_sums` output.
+        methods: row labels. conditions: column groups (``"on"``, ``"off"``).
+        samples: (name, that sample's pooled metrics) for the per-sample rows.
+        map_name: ``(sample, method, condition) -> relative path`` of an error map, or None when none.
+        table1: pooled Table 1, where there is one.
+        by_depth: ``{method: [bin sums]}`` (projector on) for the plots against depth.
+        depth_edges: the bins' edges, metres.
+    """
+    body = f"<p>{html.escape(intro)}</p><h2>Table 2, all ground-truth pixels</h2>"
+    body += table2_html(pooled, "all", methods, conditions)
+    body += "<h2>Pixels without a hint</h2>" + table2_html(pooled, "no_hint", methods, conditions)
+    if table1:
+        rows = [[html.escape(m), fmt(r.get("passive", {}).get("epe")), fmt(r.get("speckled", {}).get("epe")),
+                 fmt(r.get("passive", {}).get("bad_2"), True), fmt(r.get("speckled", {}).get("bad_2"), True)]
+                for m, r in table1.items()]
+        body += "<h2>Table 1, passive vs speckled right image</h2>" + _table(
+            ["network", "EPE (passive)", "EPE (speckled)", "Bad2 % (passive)", "Bad2 % (speckled)"], rows, "table1")
+    body += "<h2>Bad x against the threshold</h2>" + _figure(_bad_curve_uri(pooled, methods, conditions),
+                                                             "pooled over all pixels", cls="plot")
+    if by_depth and depth_edges:
+        body += "<h2>Against depth</h2>" + _figure(_by_depth_uri(by_depth, depth_edges), "projector on", cls="plot")
+    head = ["sample"] + [f"{m} Bad2 % ({c})" for m in methods for c in conditions]
+    rows = []
+    for name, metrics in samples:
+        row = [html.escape(name)]
+        for m in methods:
+            for c in conditions:
+                r = metrics.get("all", {}).get(m, {}).get(c)
+                cell = "-" if r is None else fmt(r["bad_2"], True)
+                link = map_name(name, m, c)
+                row.append(f"<a href='{html.escape(link)}'>{cell}</a>" if link and r is not None else cell)
+        rows.append(row)
+    body += "<h2>Per sample (links: error maps)</h2>" + _table(head, rows, "samples")
+    atomic_write_text(path, _page(title, body))
+
+
+def write_index(path: Path, title: str, rows: list[tuple[str, str, str]]) -> None:
+    """An index page linking the reports of a run over several captures: (name, link, density)."""
+    body = _table(["capture", "pixels with depth"],
+                  [[f"<a href='{html.escape(link)}'>{html.escape(name)}</a>", html.escape(density)]
+                   for name, link, density in rows], "index")
+    atomic_write_text(path, _page(title, body))
