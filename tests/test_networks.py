@@ -187,8 +187,9 @@ def test_a_classical_start_is_where_the_updates_begin():
         model.update.disp_head[-1].weight.zero_()  # no update at all: the output is the start
         model.update.disp_head[-1].bias.zero_()
         left, right = torch.rand(1, 3, 32, 64), torch.rand(1, 3, 32, 64)
-        out = model(left, right, start=torch.full((1, 1, 32, 64), 8.0))[-1]
-        torch.testing.assert_close(out, torch.full_like(out, 8.0))  # convex upsampling keeps a constant
+        start = torch.rand(1, 1, 32, 64) * 20
+        out = model(left, right, start=start)[-1]
+        torch.testing.assert_close(out, start)  # full-resolution detail of the start kept exactly
         assert torch.allclose(model(left, right)[-1], torch.zeros_like(out))  # no start: zero
 
 
@@ -200,10 +201,13 @@ def test_the_classical_start_uses_structured_light_where_it_answers():
 
     left = cv2.GaussianBlur(rng.random((48, 160)).astype(np.float32), (0, 0), 1.0)
     right = np.roll(left, -6, axis=1)
-    sgbm_start = classical_start(left, right, 32)
+    sgbm_start, sgbm_valid = classical_start(left, right, 32)
     assert np.isfinite(sgbm_start).all() and np.median(np.abs(sgbm_start[:, 40:] - 6)) < 0.3
+    assert not sgbm_valid[:, :32].any() and sgbm_valid[:, 40:].mean() > 0.9  # SGBM's empty first columns
     dense = np.full(left.shape, np.nan, np.float32)
     dense[:, ::2] = 11.0  # half the pixels answered by structured light: it wins, its holes filled
-    np.testing.assert_array_equal(classical_start(left, right, 32, dense), np.full(left.shape, 11.0, np.float32))
+    start, valid = classical_start(left, right, 32, dense)
+    np.testing.assert_array_equal(start, np.full(left.shape, 11.0, np.float32))
+    np.testing.assert_array_equal(valid, np.isfinite(dense))
     dense[:, 2:] = np.nan  # too few structured-light pixels: SGBM gives the start
-    np.testing.assert_array_equal(classical_start(left, right, 32, dense), sgbm_start)
+    np.testing.assert_array_equal(classical_start(left, right, 32, dense)[0], sgbm_start)

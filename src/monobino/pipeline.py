@@ -156,10 +156,10 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
         from monobino.stereo.networks import network_disparity
 
         model, guided, device = _network(method, config.device)
-        start = None
+        start = start_valid = None
         if getattr(model.config, "start", "zero") == "classical":
-            start = classical_start(grey, right, num_disparities, dense_hints)
-        return network_disparity(model, left, right, hints if guided else None, device, start)
+            start, start_valid = classical_start(grey, right, num_disparities, dense_hints)
+        return network_disparity(model, left, right, hints if guided else None, device, start, start_valid)
     if method == "sgbm":
         return sgbm_disparity(grey, right, num_disparities, config.sgbm)
     if method == "guided-sgm":

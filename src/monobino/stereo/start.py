@@ -18,7 +18,7 @@ MIN_HINT_DENSITY = 0.2
 
 
 def classical_start(left: np.ndarray, right: np.ndarray, num_disparities: int,
-                    dense_hints: np.ndarray | None = None) -> np.ndarray:
+                    dense_hints: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The starting disparity of a classical-start network.
 
     Args:
@@ -29,10 +29,11 @@ def classical_start(left: np.ndarray, right: np.ndarray, num_disparities: int,
             view, pixels, NaN = none (None: projector off).
 
     Returns:
-        (H, W) float32 disparity, pixels; 0 only on rows where nothing answered.
+        start: (H, W) float32 disparity, pixels, 0 only on rows where nothing answered; valid:
+        (H, W) bool, where it was measured rather than filled.
     """
     if dense_hints is not None and np.isfinite(dense_hints).mean() >= MIN_HINT_DENSITY:
         base = dense_hints
     else:
         base = sgbm_disparity(left, right, num_disparities)
-    return np.nan_to_num(fill_holes(base), nan=0.0)
+    return np.nan_to_num(fill_holes(base), nan=0.0), np.isfinite(base)

@@ -162,8 +162,8 @@ START_NUM_DISPARITIES = 128
 class StereoTrainingSet(IterableDataset):
     """Endless stream of augmented crops as tensors: ``left`` (3, h, w), ``right`` (3, h, w) in [0, 1],
     ``disparity`` (1, h, w) pixels (0 where unknown), ``valid`` (1, h, w) bool, ``hints`` (1, h, w)
-    pixels, NaN = none, and with ``start`` also ``start`` (1, h, w): the classical estimate a
-    classical-start network refines (:func:`monobino.stereo.start.classical_start`).
+    pixels, NaN = none, and with ``start`` also ``start`` (1, h, w) and ``start_valid`` (1, h, w) bool:
+    the classical estimate a classical-start network refines (:func:`monobino.stereo.start.classical_start`).
 
     Args:
         sources: objects with ``sample(rng) -> TrainingPair`` (:func:`open_source`).
@@ -201,8 +201,10 @@ class StereoTrainingSet(IterableDataset):
             "hints": torch.from_numpy(hints)[None],
         }
         if self.start:
-            start = classical_start(rgb_to_grey(left), right, START_NUM_DISPARITIES, dense if key == "speckled" else None)
+            start, start_valid = classical_start(rgb_to_grey(left), right, START_NUM_DISPARITIES,
+                                                 dense if key == "speckled" else None)
             out["start"] = torch.from_numpy(start)[None]
+            out["start_valid"] = torch.from_numpy(start_valid)[None]
         return out
 
     def __iter__(self):

@@ -116,13 +116,17 @@ def _resume(state: TrainState, cfg: TrainConfig, ckpt_path: Path) -> None:
 
 
 def _init_from(state: TrainState, cfg: TrainConfig) -> None:
-    # Settings that do not change the weights (iterations, the start) may differ; the layers may not.
+    # Settings that do not change the layers (iterations) may differ. Layers the file lacks keep their
+    # initialisation (e.g. a classical start's gates, zero: the model starts as the one it comes from).
     ckpt = read_checkpoint(cfg.init_weights)
     try:
-        state.model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ckpt["state_dict"].items()})
+        missing, unexpected = state.model.load_state_dict(
+            {k: v.float() if v.is_floating_point() else v for k, v in ckpt["state_dict"].items()}, strict=False)
     except RuntimeError:
+        missing, unexpected = [], ["(a layer of another shape)"]
+    if unexpected or any(not k.startswith("start_") for k in missing):
         raise MonobinoError(f"--init-weights: {cfg.init_weights} holds another network ({ckpt['config']}); "
-                            "pass its --network settings") from None
+                            "pass its --network settings")
 
 
 def _data(cfg: TrainConfig, rank: int, step: int):
@@ -149,7 +153,7 @@ def _export(state: TrainState, cfg: TrainConfig, path: Path) -> None:
 def train_step(state: TrainState, cfg: TrainConfig, batch: dict[str, torch.Tensor]) -> dict[str, float]:
     """One optimiser step on ``batch`` (tensors on the model's device); returns loss, EPE and Bad2."""
     hints = batch["hints"] if cfg.hints.guided else None
-    extra = {"start": batch["start"]} if "start" in batch else {}
+    extra = {k: batch[k] for k in ("start", "start_valid") if k in batch}
     preds = state.ddp(batch["left"], batch["right"], hints, **extra)
     loss, metrics = sequence_loss(preds, batch["disparity"], batch["valid"], cfg.gamma, cfg.network.max_disparity_px)
     if not torch.isfinite(loss):

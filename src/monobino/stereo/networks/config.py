@@ -40,7 +40,8 @@ class RAFTStereoConfig:
     start: Literal["zero", "classical"] = "zero"
     """Where the updates start: ``zero`` (the paper's networks: the whole search is learned) or
     ``classical`` (:func:`monobino.stereo.start.classical_start`: structured light where it
-    answers, SGBM elsewhere, holes filled), so the network learns corrections and filling."""
+    answers, SGBM elsewhere, holes filled), so the network learns corrections and filling: the
+    output is the full-resolution start plus the upsampled correction."""
     gsm: GSMConfig = field(default_factory=GSMConfig)
     """Guidance in the cost volume (σ in pixels of the feature grid)."""
 

@@ -23,7 +23,8 @@ def pad_to(t: torch.Tensor, divisor: int, value: float = 0.0) -> torch.Tensor:
 
 @torch.no_grad()
 def network_disparity(model: nn.Module, left: np.ndarray, right: np.ndarray, hints: np.ndarray | None = None,
-                      device: str | torch.device = "cpu", start: np.ndarray | None = None) -> np.ndarray:
+                      device: str | torch.device = "cpu", start: np.ndarray | None = None,
+                      start_valid: np.ndarray | None = None) -> np.ndarray:
     """Disparity of a rectified pair from a trained network.
 
     Args:
@@ -33,6 +34,7 @@ def network_disparity(model: nn.Module, left: np.ndarray, right: np.ndarray, hin
         hints: (H, W) float32 hint disparity, pixels, NaN = none; None or all-NaN = passive.
         device: where to run.
         start: (H, W) float32 disparity to start from, pixels (classical-start networks only).
+        start_valid: (H, W) bool, where ``start`` was measured rather than filled.
 
     Returns:
         (H, W) float32 disparity ``d = x_left - x_right``, pixels, dense.
@@ -47,5 +49,7 @@ def network_disparity(model: nn.Module, left: np.ndarray, right: np.ndarray, hin
     kw = {}
     if start is not None:
         kw["start"] = pad_to(torch.from_numpy(start.astype(np.float32))[None, None].to(device), div)
+        if start_valid is not None:
+            kw["start_valid"] = pad_to(torch.from_numpy(start_valid.astype(np.float32))[None, None].to(device), div)
     out = model(lt, rt, ht, **kw)[-1]
     return out[0, 0, :h, :w].clamp_min(0).cpu().numpy().astype(np.float32)

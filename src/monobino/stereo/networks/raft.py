@@ -61,13 +61,20 @@ class RAFTStereo(nn.Module):
         self.ctx_gates = nn.ModuleList(nn.Conv2d(c.hidden_dim, 3 * c.hidden_dim, 3, padding=1)
                                        for _ in range(c.gru_levels))
         self.update = UpdateBlock(c.hidden_dim, c.corr_levels * (2 * c.corr_radius + 1), c.gru_levels, self.factor)
+        if c.start == "classical":
+            # Where the classical start was measured (not filled) enters the finest GRU's gates: the
+            # network can learn to trust it there. Zero-initialised, so it starts as a plain start.
+            self.start_gates = nn.Conv2d(2, 3 * c.hidden_dim, 3, padding=1)
+            nn.init.zeros_(self.start_gates.weight)
+            nn.init.zeros_(self.start_gates.bias)
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, hints: torch.Tensor | None = None,
-                iters: int | None = None, sequence: bool | None = None,
-                start: torch.Tensor | None = None) -> list[torch.Tensor]:
+                iters: int | None = None, sequence: bool | None = None, start: torch.Tensor | None = None,
+                start_valid: torch.Tensor | None = None) -> list[torch.Tensor]:
         """``sequence`` (default: in training) upsamples every iteration for the sequence loss;
         otherwise the list holds only the final estimate. ``start``: (B, 1, H, W) disparity in
-        pixels to start the updates from (a ``classical``-start network; None: zero)."""
+        pixels to start the updates from (a ``classical``-start network; None: zero);
+        ``start_valid``: (B, 1, H, W), 1 where the start was measured, 0 where it was filled."""
         c = self.config
         iters = iters or (c.train_iters if self.training else c.test_iters)
         sequence = self.training if sequence is None else sequence
@@ -89,16 +96,28 @@ class RAFTStereo(nn.Module):
             net, inp = lvl.split(c.hidden_dim, dim=1)
             nets.append(torch.tanh(net))
             ctxs.append(gates(torch.relu(inp)).split(c.hidden_dim, dim=1))
+        if start is not None and hasattr(self, "start_gates"):
+            v = torch.ones_like(start) if start_valid is None else start_valid.to(start.dtype)
+            v = F.avg_pool2d(v, self.factor)
+            extra = self.start_gates(torch.cat([v, 1 - v], dim=1)).split(c.hidden_dim, dim=1)
+            ctxs[0] = tuple(a + e for a, e in zip(ctxs[0], extra))
         disparity = torch.zeros_like(fmaps[:b, :1])
         if start is not None:
-            disparity = F.avg_pool2d(torch.nan_to_num(start), self.factor) / self.factor
+            # The updates refine the coarse start; what is upsampled and added to the full-resolution
+            # start is their correction only, so a start the network leaves alone keeps its detail.
+            start = torch.nan_to_num(start)
+            start_coarse = disparity = F.avg_pool2d(start, self.factor) / self.factor
         predictions = []
         for i in range(iters):
             disparity = disparity.detach()
             nets, delta = self.update(nets, ctxs, corr(disparity), disparity)
             disparity = disparity + delta
             if sequence or i == iters - 1:
-                predictions.append(convex_upsample(disparity, self.update.upsample_mask(nets[0]), self.factor))
+                mask = self.update.upsample_mask(nets[0])
+                if start is None:
+                    predictions.append(convex_upsample(disparity, mask, self.factor))
+                else:
+                    predictions.append(start + convex_upsample(disparity - start_coarse, mask, self.factor))
         return predictions
 
 
