@@ -1,6 +1,7 @@
 """CPU inference time of the bundled guided network at 640×480, beside guided SGM on the same frame.
 
-Times the network alone on the rectified pair with hints (``network_disparity``) and the whole
+Times the network on the rectified pair with hints (``match_rectified``: with its classical start,
+for a network that has one) and the whole
 ``run_pipeline`` for the network (structured light, reprojection, hints, network, depth) and for
 guided-sgm, each the median of ``--repeats`` runs after one warm-up. Target: network ≤ 1.5 s per
 frame on the 2-core CPU. Last line: ``network_s=<x> pipeline_s=<y> guided_sgm_s=<z>``.
@@ -16,11 +17,11 @@ import time
 
 import torch
 
-from monobino.pipeline import METHODS, NETWORK_METHODS, PipelineConfig, _network, msl_hints, run_pipeline
+from monobino.pipeline import (METHODS, NETWORK_METHODS, PipelineConfig, _network, match_rectified, msl_hints,
+                               rig_disparity_range, run_pipeline)
 from monobino.reproject import sample_hints
 from monobino.rig import preset, rectification
 from monobino.simulate import simulate_capture
-from monobino.stereo.networks import network_disparity
 
 
 def _median_s(fn, repeats: int) -> float:
@@ -48,9 +49,12 @@ def main() -> None:
     cap = simulate_capture(rig, seed=3)
     rect = rectification(rig)
     cfg = PipelineConfig(device="cpu")
-    hints = sample_hints(msl_hints(cap.ir, cap, rect)[1], cfg.hint_fraction, cfg.hint_seed)
+    dense = msl_hints(cap.ir, cap, rect)[1]
+    hints = sample_hints(dense, cfg.hint_fraction, cfg.hint_seed)
     model, _, _ = _network(args.method, "cpu")
-    net_s = _median_s(lambda: network_disparity(model, cap.rgb, cap.ir, hints), args.repeats)
+    nd = rig_disparity_range(rect)
+    # The network on the rectified pair, its classical start (if it has one) included.
+    net_s = _median_s(lambda: match_rectified(args.method, cap.rgb, cap.ir, hints, nd, cfg, dense), args.repeats)
     pipe_s = _median_s(lambda: run_pipeline(cap, args.method, cfg), args.repeats)
     sgm_s = _median_s(lambda: run_pipeline(cap, "guided-sgm", cfg), args.repeats)
     n_params = sum(p.numel() for p in model.parameters())

@@ -55,12 +55,12 @@ def test_evaluate_writes_table_and_reuses_its_cache(tmp_path, tiny_capture_dir, 
     # ``captures:PATH`` names the same folder as PATH.
     assert main(["evaluate", f"captures:{root}", "--out", str(tmp_path / "ev")]) == 0
     md = (tmp_path / "ev" / "results.md").read_text()
-    for m in ("sgbm", "msl", "guided-sgm", "raft-om-g", "raft-o"):
+    for m in ("sgbm", "sgbm+fill", "msl", "guided-sgm", "guided-sgm+fill", "raft-om-g-cs", "raft-om-g", "raft-o"):
         assert f"| {m} |" in md
     assert "Table 1" in md
     result = json.loads((tmp_path / "ev" / "results.json").read_text())
     table1 = result["table1"]
-    assert set(table1) == {"raft-om-g", "raft-om", "raft-m", "raft-o"}
+    assert set(table1) == {"raft-om-g-cs", "raft-om-g", "raft-om", "raft-m", "raft-o"}
     # The guided network with 5% of the GT as hints is accurate; the passive ones are not, yet.
     assert table1["raft-om-g"]["passive"]["epe"] < 1.5 and table1["raft-om-g"]["passive"]["bad_2"] < 12
     assert result["metrics"]["all"]["msl"]["on"]["bad_2"] < 2.0
@@ -74,18 +74,22 @@ def test_evaluate_writes_table_and_reuses_its_cache(tmp_path, tiny_capture_dir, 
     assert json.loads((tmp_path / "ev" / "results.json").read_text())["metrics"] == result["metrics"]
 
 
-def test_run_uses_the_bundled_guided_network_by_default(tmp_path, tiny_capture_dir, tiny_capture):
+def test_run_defaults_to_the_best_measured_method_and_runs_the_bundled_network(tmp_path, tiny_capture_dir,
+                                                                                tiny_capture):
     out = tmp_path / "out"
-    assert main(["run", str(tiny_capture_dir), "--out", str(out), "--pipeline.device", "cpu"]) == 0
-    assert (out / "method.txt").read_text().strip() == "raft-om-g"
-    disp = read_pfm(out / "disparity.pfm")
+    assert main(["run", str(tiny_capture_dir), "--out", str(out)]) == 0
+    assert (out / "method.txt").read_text().strip() == "guided-sgm+fill"
     gt = tiny_capture.gt.disparity
-    assert np.isfinite(disp).mean() > 0.99
-    net = disparity_metrics(disp, gt)
+    default = disparity_metrics(read_pfm(out / "disparity.pfm"), gt)
+    assert default.density == 100.0
     assert main(["run", str(tiny_capture_dir), "--out", str(tmp_path / "sgbm"), "--method", "sgbm"]) == 0
     sgbm = disparity_metrics(read_pfm(tmp_path / "sgbm" / "disparity.pfm"), gt)
-    # A quarter-size rig the model never saw: still far better than passive SGBM.
-    assert net.bad_2 < 0.5 * sgbm.bad_2 and net.epe < 3.0, (net, sgbm)
+    assert default.bad_2 < 0.5 * sgbm.bad_2, (default, sgbm)
+    # The bundled classical-start network, on a quarter-size rig it never saw: dense and ahead of SGBM.
+    assert main(["run", str(tiny_capture_dir), "--out", str(tmp_path / "net"), "--method", "raft-om-g-cs",
+                 "--pipeline.device", "cpu"]) == 0
+    net = disparity_metrics(read_pfm(tmp_path / "net" / "disparity.pfm"), gt)
+    assert net.density == 100.0 and net.bad_2 < 0.6 * sgbm.bad_2 and net.epe < 3.0, (net, sgbm)
 
 
 def test_run_accepts_a_checkpoint_path(tmp_path, tiny_capture_dir):

@@ -35,8 +35,10 @@ class RunArgs:
     """Output folder (replaced atomically: a failed run leaves an earlier result untouched); it
     holds report.html, the page to look at first."""
     method: str | None = None
-    """Matcher: raft-om-g (the bundled guided network, the default), raft-om / raft-m / raft-o (bundled
-    unguided networks), guided-sgm, sgbm, msl, or a network checkpoint (.pt) from ``monobino train``."""
+    """Matcher (default: guided-sgm+fill, the method that measures best on real photographs, see the
+    README): guided-sgm / sgbm (``+fill``: holes filled along the row), msl, the bundled networks
+    raft-om-g-cs (guided, starts from a classical estimate), raft-om-g, raft-om / raft-m / raft-o
+    (the paper's variants), or a network checkpoint (.pt) from ``monobino train``."""
     projector: Literal["on", "off"] = "on"
     """Use ir.png (on) or ir_off.png (off)."""
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
@@ -166,9 +168,9 @@ def cmd_run(args: RunArgs) -> None:
     from monobino.io.capture import find_captures, read_capture
     from monobino.io.report import write_index
     from monobino.io.results import write_result
-    from monobino.pipeline import METHODS, check_method, run_pipeline
+    from monobino.pipeline import DEFAULT_METHOD, check_method, run_pipeline
 
-    method = args.method or METHODS[0]
+    method = args.method or DEFAULT_METHOD
     check_method(method)
     folders = find_captures(args.capture) if args.capture.is_dir() else [args.capture]
     single = len(folders) == 1 and folders[0] == args.capture

@@ -25,9 +25,14 @@ from monobino.structured_light import MSLConfig, MSLResult, msl_depth
 
 MODELS_DIR = Path(__file__).parent / "models"
 """The bundled trained networks, ``NAME.pt`` (see ``MODEL_CARD.md`` there)."""
-CLASSICAL_METHODS = ("guided-sgm", "sgbm", "msl")
-NETWORK_METHODS = tuple(n for n in ("raft-om-g", "raft-om", "raft-m", "raft-o") if (MODELS_DIR / f"{n}.pt").exists())
-METHODS = NETWORK_METHODS[:1] + CLASSICAL_METHODS + NETWORK_METHODS[1:]
+CLASSICAL_METHODS = ("guided-sgm+fill", "guided-sgm", "sgbm+fill", "sgbm", "msl")
+"""The classical methods; ``+fill``: holes filled along the row (:func:`monobino.stereo.fill.fill_holes`)."""
+NETWORK_METHODS = tuple(n for n in ("raft-om-g-cs", "raft-om-g", "raft-om", "raft-m", "raft-o")
+                        if (MODELS_DIR / f"{n}.pt").exists())
+DEFAULT_METHOD = "guided-sgm+fill"
+"""What ``run`` and ``demo`` use: the method that measures best on the real photograph pairs with the
+projector on and off (README, "Which method"); today that is guided SGM with its holes filled."""
+METHODS = (DEFAULT_METHOD,) + tuple(m for m in NETWORK_METHODS + CLASSICAL_METHODS if m != DEFAULT_METHOD)
 """Methods in order of preference: the first is the default. A path to a network checkpoint
 (``*.pt``, from ``monobino train``) is accepted wherever a method name is."""
 
@@ -38,16 +43,14 @@ def is_network(method: str) -> bool:
 
 
 def check_method(method: str, option: str = "--method") -> None:
-    """Raise a one-line error for a method that is neither known nor an existing checkpoint
-    (a classical matcher may carry the ``+fill`` suffix: its holes filled along the row)."""
-    if method in METHODS or (method.endswith(FILL_SUFFIX) and method.removesuffix(FILL_SUFFIX) in ("sgbm", "guided-sgm")):
+    """Raise a one-line error for a method that is neither known nor an existing checkpoint."""
+    if method in METHODS:
         return
     if method.endswith(".pt"):
         if not Path(method).is_file():
             raise MonobinoError(f"{option}: checkpoint {method} does not exist")
         return
-    raise MonobinoError(f"{option}: unknown '{method}' (choose from {', '.join(METHODS)}, sgbm+fill, guided-sgm+fill, "
-                        "or a .pt checkpoint)")
+    raise MonobinoError(f"{option}: unknown '{method}' (choose from {', '.join(METHODS)}, or a .pt checkpoint)")
 
 
 @lru_cache(maxsize=8)
@@ -167,7 +170,7 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
     raise MonobinoError(f"--method: '{method}' is not a stereo matcher")
 
 
-def run_pipeline(capture: Capture, method: str = METHODS[0], config: PipelineConfig = PipelineConfig(),
+def run_pipeline(capture: Capture, method: str = DEFAULT_METHOD, config: PipelineConfig = PipelineConfig(),
                  projector: str = "on", msl: MSLResult | None = None, hints: np.ndarray | None = None) -> DepthResult:
     """Run ``method`` on ``capture``.
 

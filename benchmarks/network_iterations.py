@@ -1,0 +1,76 @@
+"""Choose a network's GRU iterations at inference on held-out generated data (never on real pairs).
+
+Validation data: procedural pairs (seeds from 900000, passive and speckled right images, hints from
+degraded GT) and simulated rooms (seeds 2000-2009, `half` preset, projector on and off), none of them
+seen in training. Prints Bad2 (%, pooled over pixels) per iteration count; last line
+``best_iters=<n>``. Used to set ``test_iters`` of a bundled model (see its model card).
+
+    .venv/bin/python benchmarks/network_iterations.py --method raft-om-g-cs [--iters 2 4 6 8 12]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import torch
+
+from monobino.evaluation.metrics import MetricSums
+from monobino.io.images import rgb_to_grey
+from monobino.pipeline import MODELS_DIR, NETWORK_METHODS, PipelineConfig, msl_hints, rig_disparity_range
+from monobino.reproject import sample_hints
+from monobino.rig import preset, rectification
+from monobino.simulate import simulate_capture
+from monobino.stereo.networks import network_disparity
+from monobino.stereo.networks.checkpoint import model_from_checkpoint, read_checkpoint
+from monobino.stereo.start import classical_start
+from monobino.training.procedural import ProceduralConfig, procedural_pair
+
+
+def _pairs(n_procedural: int, n_rooms: int):
+    """(left, right, gt, dense hints or None, search range) of the validation set."""
+    for i in range(n_procedural):
+        p = procedural_pair(900_000 + i, ProceduralConfig())
+        yield p.left, p.rights["passive"], p.disparity, None, 128
+        yield p.left, p.rights["speckled"], p.disparity, p.msl_hints["speckled"], 128
+    rig = preset("half")
+    rect = rectification(rig)
+    for seed in range(2000, 2000 + n_rooms):
+        cap = simulate_capture(rig, seed)
+        gt = rect.rectify_rgb_map(cap.gt.disparity)
+        for ir in (cap.ir, cap.ir_off):
+            dense = msl_hints(ir, cap, rect)[1]
+            yield rect.rectify_rgb(cap.rgb), rect.rectify_ir(ir), gt, dense, rig_disparity_range(rect)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--method", default=NETWORK_METHODS[0], help="bundled network name or a .pt checkpoint")
+    ap.add_argument("--iters", type=int, nargs="+", default=[2, 4, 6, 8, 12])
+    ap.add_argument("--procedural", type=int, default=12, help="procedural validation pairs")
+    ap.add_argument("--rooms", type=int, default=6, help="simulated validation rooms")
+    args = ap.parse_args()
+    path = MODELS_DIR / f"{args.method}.pt" if args.method in NETWORK_METHODS else args.method
+    ckpt = read_checkpoint(path)
+    guided = bool(ckpt.get("guided", True))
+    model = model_from_checkpoint(ckpt)
+    sums = {n: MetricSums() for n in args.iters}
+    cfg = PipelineConfig()
+    with torch.no_grad():
+        for k, (left, right, gt, dense, nd) in enumerate(_pairs(args.procedural, args.rooms)):
+            hints = sample_hints(dense, cfg.hint_fraction, k) if dense is not None and guided else None
+            start = start_valid = None
+            if getattr(model.config, "start", "zero") == "classical":
+                start, start_valid = classical_start(rgb_to_grey(left), right, nd, dense)
+            for n in args.iters:
+                model.config = dataclasses.replace(model.config, test_iters=n)
+                sums[n].add(network_disparity(model, left, right, hints, "cpu", start, start_valid), gt)
+    for n in args.iters:
+        r = sums[n].result()
+        print(f"iters={n:3d}  Bad2 {r.bad_2:6.2f} %  EPE {r.epe:6.3f} px")
+    best = min(args.iters, key=lambda n: sums[n].result().bad_2)
+    print(f"best_iters={best}")
+
+
+if __name__ == "__main__":
+    main()
