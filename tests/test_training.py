@@ -239,3 +239,23 @@ def test_a_short_run_on_procedural_pairs_learns_to_match(tmp_path, tiny_capture_
 
     assert main(["run", str(tiny_capture_dir), "--out", str(tmp_path / "out"), "--method", str(model_path)]) == 0
     assert np.isfinite(read_pfm(tmp_path / "out" / "disparity.pfm")).mean() > 0.99
+
+
+def test_init_weights_start_a_run_from_a_model_file(tmp_path, tiny_capture_dir):
+    from monobino.stereo.networks import PSMNET_PRESETS, RAFT_PRESETS, build_model, save_model
+
+    torch.manual_seed(3)
+    source = build_model(RAFT_PRESETS["tiny"])
+    save_model(tmp_path / "zero_start.pt", source)
+    cfg = dataclasses.replace(TRAIN_PRESETS["raft-tiny"], out=tmp_path / "run", data=(str(tiny_capture_dir.parent),),
+                              steps=1, augment=STILL, threads=1, device="cpu", lr=1e-9,
+                              network=dataclasses.replace(RAFT_PRESETS["tiny"], start="classical"),
+                              init_weights=tmp_path / "zero_start.pt", export_half=False)
+    trained = load_model(train(cfg, progress=False)).state_dict()
+    # The file's layers are taken (a 1e-9 learning rate barely moves them); the new start gates begin at zero.
+    for k, v in source.state_dict().items():
+        torch.testing.assert_close(trained[k], v, atol=1e-6, rtol=0)
+    assert float(trained["start_gates.weight"].abs().max()) < 1e-6
+    save_model(tmp_path / "psmnet.pt", build_model(PSMNET_PRESETS["tiny"]))
+    with pytest.raises(MonobinoError, match="holds another network"):
+        train(dataclasses.replace(cfg, out=tmp_path / "run2", init_weights=tmp_path / "psmnet.pt"), progress=False)
