@@ -4,7 +4,6 @@ their markdown layouts (the paper's Tables 1 and 2)."""
 from __future__ import annotations
 
 import json
-import math
 import zlib
 from collections.abc import Callable
 from pathlib import Path
@@ -13,6 +12,7 @@ import numpy as np
 
 from monobino.atomic import atomic_write_text
 from monobino.evaluation.metrics import MetricSums
+from monobino.io.report import fmt
 from monobino.pipeline import MODELS_DIR, NETWORK_METHODS
 
 CONDITIONS = ("on", "off")
@@ -107,12 +107,6 @@ def pool_table1(per_capture: list[dict]) -> dict:
     return {m: {r: s.result().as_dict() for r, s in rights.items()} for m, rights in table.items()}
 
 
-def _fmt(x: float, pct: bool = False) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "-"
-    return f"{x:.2f}" if pct else f"{x:.3f}"
-
-
 def markdown_table(pooled: dict, subset: str, methods: tuple[str, ...]) -> str:
     """The Table-2 layout: rows are methods; projector on / off × EPE, Bad0.5, Bad1, Bad2, density."""
     head = "| method | EPE (on) | Bad0.5 % (on) | Bad1 % (on) | Bad2 % (on) | density % (on) | EPE (off) | Bad0.5 % (off) | Bad1 % (off) | Bad2 % (off) | density % (off) |"
@@ -124,7 +118,7 @@ def markdown_table(pooled: dict, subset: str, methods: tuple[str, ...]) -> str:
             if r is None:
                 row += ["-"] * 5
             else:
-                row += [_fmt(r["epe"]), _fmt(r["bad_0_5"], True), _fmt(r["bad_1"], True), _fmt(r["bad_2"], True), _fmt(r["density"], True)]
+                row += [fmt(r["epe"]), fmt(r["bad_0_5"], True), fmt(r["bad_1"], True), fmt(r["bad_2"], True), fmt(r["density"], True)]
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
 
@@ -134,5 +128,5 @@ def markdown_table1(table1: dict) -> str:
     lines = ["| network | EPE (passive) | EPE (speckled) | Bad2 % (passive) | Bad2 % (speckled) |", "|---|---|---|---|---|"]
     for m, rights in table1.items():
         p, s = rights.get("passive", {}), rights.get("speckled", {})
-        lines.append(f"| {m} | {_fmt(p.get('epe'))} | {_fmt(s.get('epe'))} | {_fmt(p.get('bad_2'), True)} | {_fmt(s.get('bad_2'), True)} |")
+        lines.append(f"| {m} | {fmt(p.get('epe'))} | {fmt(s.get('epe'))} | {fmt(p.get('bad_2'), True)} | {fmt(s.get('bad_2'), True)} |")
     return "\n".join(lines)

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 
 from monobino.atomic import atomic_output_dir
+from monobino.evaluation.metrics import disparity_metrics
 from monobino.io.capture import Capture
 from monobino.io.images import write_depth_png, write_image, write_pfm
 from monobino.io.pointcloud import depth_to_points, write_ply
-from monobino.evaluation.metrics import disparity_metrics
 from monobino.io.preview import colorize, error_map
 from monobino.io.report import colour_bar_uri, write_run_report
 from monobino.rig import save_rig
