@@ -36,7 +36,9 @@ def augment_pair(left: np.ndarray, right: np.ndarray, disparity: np.ndarray, hin
         left: (H, W, 3) float32 in [0, 1].
         right: (H, W) float32 in [0, 1].
         disparity: (H, W) float32 GT disparity, pixels, NaN = unknown.
-        hints: (H, W) float32 sparse hint disparity, pixels, NaN = none.
+        hints: (H, W) float32 hint disparity, pixels, NaN = none: sparse hints or the dense
+            structured light ``d'_m`` (each valid pixel moves to its nearest scaled pixel, so an
+            upscaled dense map keeps small holes, which the sampling and the classical start absorb).
         cfg: what to do.
         rng: the random stream.
 
