@@ -1,10 +1,11 @@
+import cv2
 import numpy as np
 import pytest
 
 from monobino.rig import preset
 from monobino.simulate import plane_scene, simulate_capture
 from monobino.simulate.render import render_reference
-from monobino.structured_light import binarize, depth_to_msl_disparity, msl_depth, msl_disparity_to_depth
+from monobino.structured_light import depth_to_msl_disparity, detect_dots, msl_depth, msl_disparity_to_depth
 
 from conftest import projector_right
 
@@ -18,10 +19,22 @@ def test_eq1_round_trip_and_sign():
     assert d[3] == pytest.approx(0.063 * 1066.7 * (1 / 0.8 - 1 / 3.0), rel=1e-5)
 
 
-def test_binarize_is_brightness_invariant():
+def test_dot_detection_ignores_gain_offset_and_albedo_edges():
     rng = np.random.default_rng(0)
-    img = rng.random((40, 50)).astype(np.float32) * 0.5
-    np.testing.assert_array_equal(binarize(img, 9), binarize(img * 0.5 + 0.2, 9))
+    img = np.full((60, 80), 0.2, np.float32)
+    img[:, 40:] = 0.6  # an albedo edge: not a dot
+    ys, xs = rng.integers(3, 57, 40), rng.integers(3, 77, 40)
+    yy, xx = np.mgrid[:60, :80]
+    for y, x in zip(ys, xs):
+        img += 0.15 * np.exp(-((yy - y) ** 2 + (xx - x) ** 2) / (2 * 0.7**2)).astype(np.float32)
+    img += rng.normal(0, 0.01, img.shape).astype(np.float32)
+    on = detect_dots(img)
+    np.testing.assert_array_equal(on, detect_dots(img * 0.5 + 0.1))
+    assert on[ys, xs].mean() > 0.9  # every dot centre is found
+    dots = np.zeros_like(on, bool)
+    dots[ys, xs] = True
+    near_dot = cv2.dilate(dots.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    assert on[~near_dot].mean() < 0.01  # neither noise nor the edge
 
 
 def _check_plane(rig, depth, normal, reference):
@@ -67,19 +80,82 @@ def test_no_speckles_no_depth():
     assert msl_depth(cap.ir_off, cap.reference, rig).density < 0.02
 
 
-def test_the_16_and_32_bit_matchers_agree_exactly():
+def _reference_block_match(live, ref, t_min, n_hyp, r, uniqueness, lr_tol):
+    """The matcher in a few lines of numpy: every cost of every pixel, then the same rules."""
+    H, W = live.shape
+    side = 2 * r + 1
+    cost = np.zeros((H, W, n_hyp), np.int64)
+    for k in range(n_hyp):
+        c = np.arange(W) + t_min + k
+        ref_k = np.where((c >= 0) & (c < W), ref[:, np.clip(c, 0, W - 1)], 2)
+        diff = (live != ref_k).astype(np.int64)
+        cost[:, :, k] = cv2.boxFilter(diff.astype(np.float64), -1, (side, side), normalize=False,
+                                      borderType=cv2.BORDER_CONSTANT).round().astype(np.int64)
+    kb = cost.argmin(-1)
+    c0 = cost.min(-1)
+    out = np.full((H, W), np.nan)
+    for y in range(H):
+        for x in range(W):
+            k = kb[y, x]
+            if k == 0 or k == n_hyp - 1:
+                continue
+            others = np.delete(cost[y, x], [k - 1, k, k + 1])
+            c2 = others.min()
+            if c2 == 0 or (c2 - c0[y, x]) < uniqueness * c2:
+                continue
+            # Left-right: the best live pixel of the reference column x + k (ties: the leftmost).
+            col = x + k
+            xs = col - np.arange(n_hyp)
+            ok = (xs >= 0) & (xs < W)
+            rc = cost[y, xs[ok], np.arange(n_hyp)[ok]]
+            best = rc.min()
+            x_best = xs[ok][rc == best].min()
+            if lr_tol >= 0 and abs(x_best - x) > lr_tol:
+                continue
+            cm, cp = cost[y, x, k - 1], cost[y, x, k + 1]
+            den = max(cm, cp) - c0[y, x]
+            out[y, x] = k + (0.0 if den <= 0 else 0.5 * (cm - cp) / den) + t_min
+    return out
+
+
+@pytest.mark.parametrize("wide_keys", [False, True])
+def test_the_matcher_equals_a_numpy_reference_implementation(wide_keys):
     from monobino.structured_light.match import block_match, pad_reference
 
     rng = np.random.default_rng(0)
-    ref = (rng.random((40, 90)) < 0.3).astype(np.uint8)
+    ref = (rng.random((30, 70)) < 0.15).astype(np.uint8)
     live = np.roll(ref, -7, axis=1)  # t = u_ref - u_live = 7 everywhere
-    live[rng.random(live.shape) < 0.05] ^= 1  # a little noise
-    b = pad_reference(ref, 0, 20, 4)
-    fast = block_match(live, b, 0, 20, 4, 0.4, 0.1)
-    wide = block_match(live, b, 0, 20, 4, 0.4, 0.1, wide_keys=True)
-    np.testing.assert_array_equal(fast, wide)
-    core = fast[6:-6, 6:-30]
-    assert np.isfinite(core).mean() > 0.9 and np.nanmax(np.abs(core - 7)) < 0.5
+    live[:, 35:] = np.roll(ref, -3, axis=1)[:, 35:]  # and 3 on the right half: an edge
+    live[rng.random(live.shape) < 0.04] ^= 1  # a little noise
+    t_min, n_hyp, r = -2, 14, 3
+    fast, conf = block_match(live, pad_reference(ref, t_min, n_hyp, r), t_min, n_hyp, r, 1.0, 0.1, 1,
+                             wide_keys=wide_keys)
+    want = _reference_block_match(live, ref, t_min, n_hyp, r, 0.1, 1)
+    np.testing.assert_array_equal(np.isnan(fast), np.isnan(want))
+    np.testing.assert_allclose(fast[np.isfinite(fast)], want[np.isfinite(want)], atol=1e-5)
+    assert np.isfinite(fast).mean() > 0.6
+    assert ((conf > 0) & (conf <= 1)).sum() == np.isfinite(fast).sum()
+
+
+def test_left_right_check_removes_planted_wrong_matches():
+    from monobino.structured_light.match import block_match, pad_reference
+
+    rng = np.random.default_rng(1)
+    ref = (rng.random((60, 120)) < 0.15).astype(np.uint8)
+    live = np.roll(ref, -7, axis=1)  # the truth: t = 7
+    # A planted patch: live pixels that look, slightly worse, like reference columns 30 px away,
+    # which the true live pixels (7 px away, outside the patch) match exactly.
+    patch = ref[20:40, 50:70].copy()
+    patch[rng.random(patch.shape) < 0.03] ^= 1
+    live[20:40, 20:40] = patch
+    args = (pad_reference(ref, 0, 40, 4), 0, 40, 4, 1.0, 0.05)
+    with_lr, _ = block_match(live, *args, lr_tolerance=1)
+    without, _ = block_match(live, *args, lr_tolerance=-1)
+    core = (slice(25, 35), slice(25, 35))
+    assert np.nanmedian(without[core]) == pytest.approx(30, abs=0.5)  # the plant fools the forward match
+    assert np.isnan(with_lr[core]).mean() > 0.9  # the reverse check removes it
+    good = with_lr[45:55, 50:80]
+    assert np.isfinite(good).mean() > 0.9 and np.nanmax(np.abs(good - 7)) < 0.5  # and keeps the truth
 
 
 def test_speckle_filter_takes_shift_ranges_beyond_int16_times_16():
@@ -121,3 +197,75 @@ def test_lens_distortion_of_the_ir_camera_is_undone():
     # The result lies on the undistorted grid, so it matches the ideal camera's pixel for pixel.
     assert undone.density > ideal.density - 0.03 and error(undone) < 0.004
     assert error(ignored) > 3 * error(undone)  # the test can tell: not modelling the lens is worse
+
+
+def _density_and_wrong(rig, scene, reference):
+    from monobino.simulate.speckles import msl_coverage
+
+    cap = simulate_capture(rig, 1, scene=scene, reference=reference)
+    res = msl_depth(cap.ir, cap.reference, rig)
+    cover = msl_coverage(scene, rig, cap.gt.depth_ir_m, margin_px=10 * rig.ir.width // 1280)
+    gt = depth_to_msl_disparity(cap.gt.depth_ir_m, rig.msl_baseline_m, rig.ir.fx, rig.reference_distance_m)
+    v = res.valid
+    wrong = float(np.mean(~(np.abs(res.disparity[v] - gt[v]) <= 1.0))) if v.any() else 0.0
+    return (v & cover).sum() / cover.sum(), wrong
+
+
+# (preset, scene, least density): the structured-light issue's targets at 1280×960, with margin;
+# at 640×480 at least what the previous matcher reached.
+_WALLS = [
+    ("full", "plain 1 m", 0.93), ("full", "plain 3 m", 0.88), ("full", "photo 1.5 m", 0.85),
+    ("half", "plain 1 m", 0.95), ("half", "plain 3 m", 0.75), ("half", "photo 1.5 m", 0.85),
+    ("half", "slanted 1.2 m", 0.88),
+]
+
+
+@pytest.mark.parametrize("name", ["full", "half"])
+def test_walls_dense_and_right_at_both_presets(name):
+    from monobino.simulate.scene import plane_scene as plane
+
+    rig = preset(name)
+    reference = render_reference(rig)
+    scenes = {"plain 1 m": plane(1.0), "plain 3 m": plane(3.0), "photo 1.5 m": plane(1.5, textured="photo"),
+              "slanted 1.2 m": plane(1.2, (0.5, 0.2, -1.0))}
+    for p, case, least in _WALLS:
+        if p != name:
+            continue
+        density, wrong = _density_and_wrong(rig, scenes[case], reference)
+        assert density >= least, f"{name} {case}: density {density:.3f} < {least}"
+        assert wrong <= 0.005, f"{name} {case}: {100 * wrong:.2f}% of the reported pixels off by > 1 px"
+
+
+def test_projector_off_the_x_axis_is_rectified():
+    from monobino.rig import Rig
+
+    base = preset("half")
+    T = base.T_projector_from_ir.copy()
+    T[:3, 3] = [0.063, 0.002, 0.0015]  # 2 mm in y, 1.5 mm in z: rows drift by ~1 px at 3 m unrectified
+    T[:3, :3] = cv2.Rodrigues(np.array([0.3, 1.0, 0.2]) * np.deg2rad(1.0))[0]  # and a rotated projector
+    odd = Rig(base.rgb, base.ir, base.T_ir_from_rgb, T, base.reference_distance_m, base.projector)
+    T_x = T.copy()
+    T_x[1:3, 3] = 0  # the same images, the offset ignored
+    ignored = Rig(base.rgb, base.ir, base.T_ir_from_rgb, T_x, base.reference_distance_m, base.projector)
+    reference = render_reference(odd)
+    for z, least in ((1.0, 0.9), (3.0, 0.7)):
+        cap = simulate_capture(odd, 1, scene=plane_scene(z, (0.1, 0.0, -1.0)), reference=reference)
+        ok = msl_depth(cap.ir, reference, odd)
+        rel = np.abs(ok.depth_m[ok.valid] / cap.gt.depth_ir_m[ok.valid] - 1)
+        # The same accuracy as the ideal rig's (test_msl_recovers_walls_and_slanted_planes).
+        assert ok.density > least and np.median(rel) < 0.01, f"{z} m: density {ok.density:.2f}, error {np.median(rel):.4f}"
+    bad = msl_depth(cap.ir, reference, ignored)  # at 3 m the dots are a pixel off their rows
+    assert bad.density < ok.density - 0.3
+
+
+def test_projector_offset_mostly_along_y_is_refused():
+    from monobino.errors import MonobinoError
+    from monobino.rig import Rig
+
+    base = preset("half")
+    T = base.T_projector_from_ir.copy()
+    T[:3, 3] = [0.01, 0.06, 0.0]
+    rig = Rig(base.rgb, base.ir, base.T_ir_from_rgb, T, base.reference_distance_m, base.projector)
+    img = np.zeros((base.ir.height, base.ir.width), np.float32)
+    with pytest.raises(MonobinoError, match="mostly along y or z"):
+        msl_depth(img, img, rig)

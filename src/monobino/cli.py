@@ -188,7 +188,8 @@ def cmd_run(args: RunArgs) -> None:
             continue
         out = args.out if single else args.out / folder.name
         write_result(out, capture, res.disparity, res.depth_m, res.msl_depth_m, method, args.projector,
-                     {"pipeline (rectify, structured light, hints, matching)": seconds})
+                     {"pipeline (rectify, structured light, hints, matching)": seconds},
+                     res.msl_confidence(capture.rig))
         done.append((folder.name, f"{folder.name}/report.html", f"{100 * np.isfinite(res.depth_m).mean():.1f}%"))
         print(f"{folder.name}: {method}: {100 * np.isfinite(res.disparity).mean():.1f}% of pixels with depth, "
               f"structured light {100 * res.msl.density:.1f}%, {seconds:.2f} s; wrote {out}")
@@ -263,7 +264,8 @@ def cmd_demo(args: DemoArgs) -> None:
     def write(res, projector: str) -> None:
         # Every method runs once: its projector-on result is written as ``run`` would, then scored.
         if projector == "on":
-            write_result(args.out / res.method, capture, res.disparity, res.depth_m, res.msl_depth_m, res.method)
+            write_result(args.out / res.method, capture, res.disparity, res.depth_m, res.msl_depth_m, res.method,
+                         msl_confidence=res.msl_confidence(capture.rig))
             bar.update(1)
 
     # A fresh simulation: drop the cached sums, so that every method runs (and writes) once more.

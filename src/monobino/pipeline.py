@@ -16,8 +16,8 @@ from monobino.errors import MonobinoError
 from monobino.io.capture import Capture
 from monobino.io.images import rgb_to_grey
 from monobino.reproject import (MIN_DEPTH_M, depth_to_disparity, disparity_range, disparity_to_depth, ir_depth_to_rgb,
-                                sample_hints)
-from monobino.rig import Rectification, rectification
+                                sample_hints, sample_ir_at_rgb)
+from monobino.rig import Rectification, Rig, rectification
 from monobino.stereo import GuidedSGMConfig, SGBMConfig, guided_sgm_disparity, sgbm_disparity
 from monobino.stereo.fill import FILL_SUFFIX, fill_holes
 from monobino.stereo.start import classical_start
@@ -105,6 +105,11 @@ class DepthResult:
     hints: np.ndarray
     msl: MSLResult
     rectification: Rectification
+
+    def msl_confidence(self, rig: Rig) -> np.ndarray:
+        """(H, W) float32 structured-light confidence (:attr:`MSLResult.confidence`) where
+        ``msl_depth_m`` has a depth, RGB frame; NaN elsewhere."""
+        return sample_ir_at_rgb(self.msl.confidence, self.msl_depth_m, rig)
 
 
 def rig_disparity_range(rect: Rectification, min_depth_m: float = MIN_DEPTH_M) -> int:

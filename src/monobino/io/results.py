@@ -18,11 +18,12 @@ from monobino.rig import save_rig
 
 def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m: np.ndarray,
                  msl_depth_m: np.ndarray, method: str, projector: str = "on",
-                 timings: dict[str, float] | None = None) -> None:
+                 timings: dict[str, float] | None = None, msl_confidence: np.ndarray | None = None) -> None:
     """Write a method's result into ``out_dir`` as one atomic replacement of the folder.
 
     Files: ``disparity.pfm`` (float32, NaN = none), ``depth.png`` and ``msl_depth.png`` (uint16 mm,
-    0 = none), ``disparity_preview.png``, ``depth_preview.png``, ``msl_depth_preview.png``,
+    0 = none), ``msl_confidence.png`` when given (8-bit, the structured light's uniqueness margin
+    × 255 where ``msl_depth.png`` has a depth, 0 elsewhere), ``disparity_preview.png``, ``depth_preview.png``, ``msl_depth_preview.png``,
     ``cloud.ply`` (RGB-coloured points, metres), ``rig.yaml`` (the device, for ``monobino view``),
     ``error.png`` when the capture has ground truth, and ``report.html``: every picture side by side
     with colour bars in metres, the method, the rig, the timings (seconds) and, with ground truth,
@@ -37,6 +38,8 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
         write_pfm(stage / "disparity.pfm", disparity)
         write_depth_png(stage / "depth.png", depth_m)
         write_depth_png(stage / "msl_depth.png", msl_depth_m)
+        if msl_confidence is not None:
+            write_image(stage / "msl_confidence.png", msl_confidence)
         previews = {"disparity": colorize(disparity, lo, hi)}
         # Depth colours span the disparity preview's range through eq. 2, so outliers do not squash them.
         bf = capture.rig.stereo_baseline_m * capture.rig.rgb.fx

@@ -99,3 +99,40 @@ def ir_depth_to_rgb(depth_ir_m: np.ndarray, rig: Rig, K_rect: np.ndarray | None 
     ok = np.isfinite(z) & (z > 0)
     pts_rgb = transform_points(rig.T_rgb_from_ir, rays[ok] * z[ok, None])
     return forward_warp_depth(pts_rgb, rig.rgb, K=K_rect, R=R_rect_from_rgb)
+
+
+def sample_ir_at_rgb(values_ir: np.ndarray, depth_rgb_m: np.ndarray, rig: Rig) -> np.ndarray:
+    """Look up an IR-frame map (e.g. the structured light's confidence) where each RGB pixel's
+    3-D point lands in the IR image: the companion of :func:`ir_depth_to_rgb` for other values.
+
+    Args:
+        values_ir: (H, W) float32 on the undistorted IR pixel grid.
+        depth_rgb_m: (H, W) float32 z-depth in the original RGB frame, metres, NaN = none.
+        rig: the device.
+
+    Returns:
+        (H, W) float32 in the RGB frame, the nearest IR pixel's value; NaN where there is no depth
+        or the point falls outside the IR image.
+    """
+    h, w = depth_rgb_m.shape
+    out = np.full((h, w), np.nan, np.float32)
+    z = depth_rgb_m.reshape(-1)
+    ok = np.isfinite(z) & (z > 0)
+    if not ok.any():
+        return out
+    if rig.rgb.has_distortion:
+        u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+        und = cv2.undistortPoints(np.stack([u.ravel(), v.ravel()], -1)[ok, None], rig.rgb.K, rig.rgb.D).reshape(-1, 2)
+        rays = np.column_stack([und, np.ones(len(und))])
+    else:
+        rays = rig.rgb.pixel_rays().reshape(-1, 3)[ok]
+    pts = transform_points(rig.T_ir_from_rgb, rays * z[ok, None])
+    ir = rig.ir
+    with np.errstate(divide="ignore", invalid="ignore"):
+        iu = np.rint(ir.fx * pts[:, 0] / pts[:, 2] + ir.cx)
+        iv = np.rint(ir.fy * pts[:, 1] / pts[:, 2] + ir.cy)
+    inside = (pts[:, 2] > 0) & (iu >= 0) & (iu < ir.width) & (iv >= 0) & (iv < ir.height)
+    vals = np.full(len(pts), np.nan, np.float32)
+    vals[inside] = values_ir[iv[inside].astype(int), iu[inside].astype(int)]
+    out.reshape(-1)[np.flatnonzero(ok)] = vals
+    return out

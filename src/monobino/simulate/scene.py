@@ -6,7 +6,9 @@ Everything is expressed in the RGB camera frame (x right, y down, z forward, met
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
+import cv2
 import numpy as np
 
 from monobino.io.images import BT601_WEIGHTS
@@ -24,6 +26,8 @@ class Material:
     freqs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     phases: np.ndarray = field(default_factory=lambda: np.zeros(0))
     blobs: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    texture_m: float = 1.0
+    """``photo``: side of one tile of the photograph on the surface, metres."""
 
     def albedo(self, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Albedo at surface coordinates ``uv`` ((N, 2) metres) → rgb (N, 3), ir (N,)."""
@@ -32,6 +36,8 @@ class Material:
             # Weak texture: a barely visible, very low-frequency shading variation.
             mod = 1.0 + 0.015 * np.sin(2 * np.pi * 0.7 * a + self.phases[0]) * np.cos(2 * np.pi * 0.5 * b)
             rgb = self.base_rgb[None, :] * mod[:, None]
+        elif self.kind == "photo":
+            rgb = _sample_photo(a / self.texture_m + self.phases[0], b / self.texture_m) * self.base_rgb[None, :]
         elif self.kind == "poster":
             rgb = np.repeat(self.base_rgb[None, :], len(a), axis=0)
             for ca, cb, r, cr, cg, cbl in self.blobs:
@@ -54,6 +60,37 @@ class Material:
         # NIR reflectance follows the texture but with its own level (photometric asymmetry).
         ir = np.clip(self.ir_base * (0.4 + 0.6 * lum / base_lum), 0, 1)
         return np.clip(rgb, 0, 1), ir
+
+
+@lru_cache(maxsize=1)
+def photograph() -> np.ndarray:
+    """A real photograph as an albedo, (H, W, 3) float32 in [0, 1], linear: the portrait that
+    matplotlib ships as sample data (a dependency), else fractal noise where it is absent."""
+    try:
+        from matplotlib import cbook
+
+        img = cv2.imread(str(cbook.get_sample_data("grace_hopper.jpg", asfileobj=False)), cv2.IMREAD_COLOR)
+    except (ImportError, OSError, ValueError):
+        img = None
+    if img is None:
+        rng = np.random.default_rng(0)
+        img = sum(cv2.resize(rng.random((s, s, 3)).astype(np.float32), (512, 512)) / (i + 1)
+                  for i, s in enumerate((8, 32, 128, 512)))
+        img = np.clip(img / img.max() * 255, 0, 255).astype(np.uint8)
+    return ((img[..., ::-1].astype(np.float32) / 255.0) ** 2.2).astype(np.float32)
+
+
+def _sample_photo(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The photograph tiled over the plane, bilinear, at tile coordinates (a, b) → (N, 3)."""
+    img = photograph()
+    h, w = img.shape[:2]
+    x = np.mod(a, 1.0) * w
+    y = np.mod(b, 1.0) * h
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    x1, y1 = (x0 + 1) % w, (y0 + 1) % h
+    x0, y0 = x0 % w, y0 % h
+    return ((img[y0, x0] * (1 - fx) + img[y0, x1] * fx) * (1 - fy) + (img[y1, x0] * (1 - fx) + img[y1, x1] * fx) * fy)
 
 
 @dataclass(eq=False)
@@ -305,8 +342,11 @@ def random_scene(seed: int, config: SceneConfig = SceneConfig()) -> Scene:
 
 
 def plane_scene(depth_m: float, normal: tuple[float, float, float] = (0.0, 0.0, -1.0),
-                textured: bool = False, seed: int = 0) -> Scene:
-    """One large plane through ``(0, 0, depth_m)`` with the given normal (RGB frame); for tests."""
+                textured: bool | str = False, seed: int = 0) -> Scene:
+    """One large plane through ``(0, 0, depth_m)`` with the given normal (RGB frame); for tests.
+
+    ``textured``: False (plain paint), True (a random procedural texture) or ``"photo"`` (a real
+    photograph, 1 m per tile, as a poster or a print on the wall)."""
     rng = np.random.default_rng(seed)
     n = np.asarray(normal, float)
     n /= np.linalg.norm(n)
@@ -315,5 +355,9 @@ def plane_scene(depth_m: float, normal: tuple[float, float, float] = (0.0, 0.0, 
         e1 = np.array([1.0, 0.0, 0.0])
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(n, e1)
-    plane = Rect(np.array([0, 0, depth_m]), e1, e2, 50.0, 50.0, _material(rng, textured))
+    if textured == "photo":
+        mat = Material("photo", np.ones(3), float(rng.uniform(0.7, 0.9)), phases=rng.uniform(0, 1, 1))
+    else:
+        mat = _material(rng, bool(textured))
+    plane = Rect(np.array([0, 0, depth_m]), e1, e2, 50.0, 50.0, mat)
     return Scene([plane], np.array([0.0, -0.5, 0.0]), ambient=0.4)

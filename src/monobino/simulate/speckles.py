@@ -69,3 +69,37 @@ def splat_dots(rig: Rig, hits: tuple[np.ndarray, np.ndarray, np.ndarray], depth_
 def render_dots(scene: Scene, rig: Rig, pattern: DotPattern, depth_view: np.ndarray, view: str = "ir") -> np.ndarray:
     """The projector's dots as the ``view`` camera sees them (:func:`dot_hits`, :func:`splat_dots`)."""
     return splat_dots(rig, dot_hits(scene, rig, pattern), depth_view, view)
+
+
+def msl_coverage(scene: Scene, rig: Rig, depth_ir_m: np.ndarray, margin_px: int = 0) -> np.ndarray:
+    """Where structured light can answer: IR pixels on a surface that the projector lights and
+    whose dot lies inside the reference image, ``margin_px`` from its borders.
+
+    Args:
+        scene: the rendered scene.
+        rig: the rig it was rendered with.
+        depth_ir_m: (H, W) ground-truth z-depth of the IR camera, metres, NaN = nothing.
+        margin_px: distance kept from the image borders, pixels.
+
+    Returns:
+        (H, W) bool.
+    """
+    from monobino.structured_light.depth import depth_to_msl_disparity
+
+    h, w = depth_ir_m.shape
+    ok = np.isfinite(depth_ir_m)
+    rays = rig.ir.pixel_rays().reshape(-1, 3)
+    p_ir = rays * np.nan_to_num(depth_ir_m, nan=0).reshape(-1, 1) / rays[:, 2:3]
+    T = rig.T_rgb_from_ir
+    p_rgb = transform_points(T, p_ir)
+    origin = transform_points(T, rig.projector_centre_in_ir[None])[0]
+    # Lit: the projector's first hit along the ray to the point is the point itself.
+    t, *_ = scene.intersect(origin, p_rgb - origin)
+    lit = (np.abs(t - 1.0) < 2e-3).reshape(h, w)
+    d_m = depth_to_msl_disparity(depth_ir_m, rig.msl_baseline_m, rig.ir.fx, rig.reference_distance_m)
+    u = np.arange(w)[None, :]
+    u_ref = u - rig.msl_shift_sign * d_m
+    v = np.arange(h)[:, None]
+    inside = (u_ref >= margin_px) & (u_ref < w - margin_px) & (u >= margin_px) & (u < w - margin_px)
+    inside &= (v >= margin_px) & (v < h - margin_px)
+    return ok & lit & inside

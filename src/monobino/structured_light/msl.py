@@ -1,4 +1,13 @@
-"""Structured-light depth in the IR frame: binarise, block-match against the reference, validate, eq. 1."""
+"""Structured-light depth in the IR frame: detect the dots, block-match against the reference,
+validate, eq. 1.
+
+The reference image is a device constant, prepared once (:func:`prepare_reference`): the IR–projector
+pair is rectified when the projector is not exactly on the IR camera's x axis, the dot spacing is
+measured in the reference, and it sets the matching level and the window: where the dots are far
+apart (the paper's 1280×960 prototype: about 12 px), the images are matched at 1/2^L of their size,
+where a window of the paper's 21–27 px holds enough dots, and the subpixel answer is upsampled, as
+Kinect-class devices compute depth below the sensor's resolution.
+"""
 
 from __future__ import annotations
 
@@ -6,13 +15,14 @@ import zlib
 from dataclasses import dataclass
 
 import cv2
+import numba as nb
 import numpy as np
 
 from monobino.errors import MonobinoError, check_image, check_same_size
 from monobino.reproject.disparity import MIN_DEPTH_M
 from monobino.rig import Rig
-from monobino.structured_light.binarize import binarize
-from monobino.structured_light.depth import depth_to_msl_disparity, msl_disparity_to_depth
+from monobino.structured_light.depth import depth_to_msl_disparity
+from monobino.structured_light.detect import detect_dots, dot_density
 from monobino.structured_light.match import block_match, pad_reference
 
 _REFERENCE_CACHE: dict = {}
@@ -22,20 +32,34 @@ _REFERENCE_CACHE: dict = {}
 class MSLConfig:
     """Structured-light matching."""
 
-    window: int = 21
-    """Matching window side, pixels (odd; the paper uses 21×21)."""
-    binarize_window: int = 11
-    """Side of the local-mean box used for binarisation, pixels (odd)."""
-    binarize_offset: float = 0.012
-    """A pixel is 'on' only this far above its local mean (in [0, 1] units): keeps noise off."""
+    dots_per_window: float = 20.0
+    """The matching window holds about this many dots: its side follows the dot spacing measured in
+    the reference image (a property of the device, not a constant)."""
+    window: int = 0
+    """Matching window side at the matching level, pixels (odd); 0 = from ``dots_per_window``."""
+    max_dot_spacing_px: float = 8.0
+    """Matching runs at 1/2^L of the image size, the smallest L at which the reference's dot spacing
+    is at most this; the subpixel answer is then upsampled to full size."""
+    k_noise: float = 2.0
+    """A dot pixel is this many noise sigmas above its surroundings (noise measured per image)."""
+    rel_peak: float = 0.5
+    """... and at least this fraction of its dot's peak (dots binarise to the same size near and far)."""
+    smooth: float = 0.1
+    """Gaussian matched filter before detection: its sigma as a fraction of the dot spacing at the
+    matching level (0.6 px for dots 6 px apart)."""
     max_depth_m: float = 4.0
     """Farthest depth searched, metres."""
-    max_cost: float = 0.3
+    max_cost: float = 0.5
     """Largest accepted Hamming cost, as a fraction of the window."""
-    uniqueness: float = 0.15
-    """Second-best cost must exceed the best by this fraction of itself."""
-    min_fill: float = 0.04
-    """Smallest fraction of 'on' pixels in a window (no speckles there: dark, far or washed out)."""
+    uniqueness: float = 0.2
+    """Second-best cost (away from the best's neighbours) must exceed the best by this fraction of
+    itself. Calibrated on simulated rooms (seeds 1000–1005, both presets): with 0.2, 0.7% (1280×960)
+    and 0.4% (640×480) of the reported pixels are off by more than 1 px; matches with a margin below
+    0.1 are wrong 40–60% of the time, above 0.5 under 0.1%."""
+    lr_tolerance: int = 1
+    """Left–right check: the reference window's own best live match is within this many pixels (-1 = off)."""
+    min_fill: float = 0.01
+    """Smallest fraction of dot pixels in a window (no speckles there: dark, far or washed out)."""
     speckle_size: int = 200
     """Connected disparity blobs smaller than this (pixels at 1280×960, scaled with the image area) are removed."""
     speckle_range_px: float = 1.0
@@ -47,12 +71,14 @@ class MSLResult:
     """Structured-light output in the IR image (undistorted IR pixels).
 
     ``disparity``: (H, W) float32 ``d_m`` of eq. 1, pixels (0 at ``Z_ref``), NaN = invalid;
-    ``depth_m``: (H, W) float32 z-depth, metres, IR frame, NaN = invalid; ``valid``: (H, W) bool.
+    ``depth_m``: (H, W) float32 z-depth, metres, IR frame, NaN = invalid; ``valid``: (H, W) bool;
+    ``confidence``: (H, W) float32 in [0, 1], the match's uniqueness margin (0 where invalid).
     """
 
     disparity: np.ndarray
     depth_m: np.ndarray
     valid: np.ndarray
+    confidence: np.ndarray
 
     @property
     def density(self) -> float:
@@ -60,16 +86,96 @@ class MSLResult:
         return float(self.valid.mean())
 
 
-def shift_range(rig: Rig, config: MSLConfig, min_depth_m: float = MIN_DEPTH_M) -> tuple[int, int]:
-    """Integer shifts ``t = u_ref - u_live`` that cover ``[min_depth_m, config.max_depth_m]`` → (t_min, n_hyp).
+@dataclass(frozen=True, eq=False)
+class PreparedReference:
+    """What the matcher needs of a device's reference image, computed once per device.
 
-    With the default window and 0.5–4 m at 1280×960, the 121 hypotheses run the faster 16-bit
-    matcher (up to 128)."""
-    b, f, z_ref = rig.msl_baseline_m, rig.ir.fx, rig.reference_distance_m
-    d = depth_to_msl_disparity(np.array([min_depth_m, config.max_depth_m]), b, f, z_ref)
-    t = -rig.msl_shift_sign * d
-    t_min = int(np.floor(t.min())) - 1
-    t_max = int(np.ceil(t.max())) + 1
+    ``level``: matching at 1/2^level of the image size; ``radius``: window half-size there;
+    ``t_min``, ``n_hyp``: the shifts searched there (``t = u_ref - u_live``, rectified pixels of
+    that level); ``padded``: the binarised reference at that level (:func:`pad_reference`);
+    ``dot_spacing_px``: measured in the reference at full size; ``homography``: (3, 3) IR pixels →
+    rectified pixels, None when the projector is on the IR camera's x axis; ``back_map``: (H, W, 2)
+    float32 rectified position of each IR pixel, ``z_factor``: (H, W) float32 IR z-depth per
+    rectified z-depth there (both None when not rectified); ``inv_z_ref``: (3,) ``1 / Z`` of the
+    reference wall at rectified pixel (u, v) is ``a u + b v + c``; ``f_b``: focal length × signed x
+    offset of the projector in the rectified frame, px·m.
+    """
+
+    level: int
+    radius: int
+    t_min: int
+    n_hyp: int
+    padded: np.ndarray
+    dot_spacing_px: float
+    homography: np.ndarray | None
+    back_map: np.ndarray | None
+    z_factor: np.ndarray | None
+    inv_z_ref: np.ndarray
+    f_b: float
+
+
+def _rotation_to_x(c: np.ndarray) -> np.ndarray:
+    """The smallest rotation R with ``R c`` along ±x (the sign of c's x component kept)."""
+    target = np.array([np.sign(c[0]) or 1.0, 0.0, 0.0])
+    u = c / np.linalg.norm(c)
+    v = np.cross(u, target)
+    s, cth = np.linalg.norm(v), float(u @ target)
+    if s < 1e-15:
+        return np.eye(3)
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx * ((1 - cth) / s**2)
+
+
+def _geometry(rig: Rig) -> tuple[np.ndarray | None, np.ndarray, float]:
+    """Rectifying rotation of the IR–projector pair (None if not needed), the reference wall's
+    inverse depth plane in rectified pixels, and f·b."""
+    c = rig.projector_centre_in_ir
+    f = rig.ir.fx
+    if abs(c[0]) < 1e-6:
+        raise MonobinoError("rig: the projector must be offset from the IR camera along its x axis (T_projector_from_ir)")
+    K = rig.ir.K
+    R = _rotation_to_x(c)
+    # Rotation angle times the focal length: how far pixels move. Below 0.05 px nothing is resampled.
+    angle = np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))
+    if angle * f < 0.05:
+        return None, np.array([0.0, 0.0, 1.0 / rig.reference_distance_m]), f * float(c[0])
+    if np.hypot(c[1], c[2]) > 0.5 * abs(c[0]):
+        raise MonobinoError("rig: the projector's offset from the IR camera is mostly along y or z "
+                            f"({c[0]:.4f}, {c[1]:.4f}, {c[2]:.4f} m); structured light needs it along x")
+    # The wall z = Z_ref of the IR frame, seen from the rotated camera: n' . X' = Z_ref, n' = R e_z;
+    # for the ray K^-1 (u, v, 1) its inverse depth is n' . K^-1 (u, v, 1) / Z_ref, affine in (u, v).
+    n = R @ np.array([0.0, 0.0, 1.0])
+    inv = (n @ np.linalg.inv(K)) / rig.reference_distance_m
+    return R, inv, f * float((R @ c)[0])
+
+
+def _back_maps(rig: Rig, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    K = rig.ir.K
+    H = K @ R @ np.linalg.inv(K)
+    w, h = rig.ir.size
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    p = np.stack([u, v, np.ones_like(u)], -1) @ H.T
+    back = (p[..., :2] / p[..., 2:3]).astype(np.float32)
+    # IR z of the point at rectified depth z' along the rectified ray of p': (R^T K^-1 p')_z / (K^-1 p')_z.
+    ray = np.concatenate([back, np.ones((h, w, 1), np.float32)], -1) @ np.linalg.inv(K).T
+    z_factor = (ray @ R)[..., 2] / ray[..., 2]
+    return H, back, z_factor.astype(np.float32)
+
+
+def shift_range(rig: Rig, config: MSLConfig, min_depth_m: float = MIN_DEPTH_M) -> tuple[int, int]:
+    """Integer shifts ``t = u_ref - u_live`` (full size, rectified) that cover
+    ``[min_depth_m, config.max_depth_m]`` everywhere in the image → (t_min, n_hyp)."""
+    R, inv, f_b = _geometry(rig)
+    return _shift_range(rig, inv, f_b, config, min_depth_m)
+
+
+def _shift_range(rig: Rig, inv: np.ndarray, f_b: float, config: MSLConfig, min_depth_m: float) -> tuple[int, int]:
+    w, h = rig.ir.size
+    corners = np.array([[0, 0, 1], [w - 1, 0, 1], [0, h - 1, 1], [w - 1, h - 1, 1]], float)
+    inv_w = corners @ inv
+    t = [f_b * (iw - 1.0 / z) for iw in inv_w for z in (min_depth_m, config.max_depth_m)]
+    t_min = int(np.floor(min(t))) - 1
+    t_max = int(np.ceil(max(t))) + 1
     return t_min, t_max - t_min + 1
 
 
@@ -77,7 +183,7 @@ def remove_speckles(shift: np.ndarray, t_min: int, n_hyp: int, max_size: int, ma
     """Small isolated blobs of a shift map (OpenCV ``filterSpeckles``): the mask of pixels to drop.
 
     OpenCV filters int16 maps, so the shifts are offset by ``t_min`` and quantised with the finest
-    step that fits ``n_hyp`` hypotheses into int16 (1/16 px up to 2047 hypotheses), never overflowing.
+    step that fits ``n_hyp`` hypotheses into int16 (1/16 px up to 4061 hypotheses), never overflowing.
 
     Args:
         shift: (H, W) float32 shifts in ``[t_min, t_min + n_hyp - 1]``, pixels; NaN = none.
@@ -89,36 +195,112 @@ def remove_speckles(shift: np.ndarray, t_min: int, n_hyp: int, max_size: int, ma
         (H, W) bool, True where a valid pixel belongs to a removed blob.
     """
     scale = min(16.0, 65000.0 / (n_hyp + 1))
-    valid = np.isfinite(shift)
-    fixed = np.full(shift.shape, -32768, np.int16)
-    fixed[valid] = np.rint((shift[valid] - t_min) * scale - 32500).astype(np.int16)
+    fixed = np.empty(shift.shape, np.int16)
+    _quantise(shift, float(t_min), scale, fixed)
+    valid = fixed != -32768
     cv2.filterSpeckles(fixed, -32768, max_size, max(1, int(round(max_step_px * scale))))
     return valid & (fixed == -32768)
 
 
+@nb.njit(cache=True)
+def _quantise(shift, t_min, scale, out):
+    H, W = shift.shape
+    for y in range(H):
+        for x in range(W):
+            t = shift[y, x]
+            out[y, x] = -32768 if not np.isfinite(t) else np.int16(np.rint((t - t_min) * scale - 32500))
+
+
 def _check(config: MSLConfig, min_depth_m: float) -> None:
-    for name in ("window", "binarize_window"):
-        v = getattr(config, name)
-        if v < 3 or v % 2 == 0:
-            raise MonobinoError(f"msl.{name}: must be an odd number >= 3, got {v}")
+    if config.window and (config.window < 3 or config.window % 2 == 0):
+        raise MonobinoError(f"msl.window: must be 0 (automatic) or an odd number >= 3, got {config.window}")
+    if config.dots_per_window <= 0 or config.max_dot_spacing_px <= 0:
+        raise MonobinoError("msl.dots_per_window, msl.max_dot_spacing_px: must be > 0")
     if not 0 < min_depth_m < config.max_depth_m:
         raise MonobinoError(f"min_depth_m, msl.max_depth_m: need 0 < min < max, got {min_depth_m}, {config.max_depth_m}")
 
 
-def _prepared_reference(reference: np.ndarray, config: MSLConfig, t_min: int, n_hyp: int) -> np.ndarray:
-    # The reference image is a device constant: binarise and lay it out once per content.
+def _downsample(img: np.ndarray, level: int) -> np.ndarray:
+    for _ in range(level):
+        img = cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2), interpolation=cv2.INTER_AREA)
+    return img
+
+
+def _dot_px(level: int, dot_spacing_px: float) -> int:
+    # The top-hat's square: 3 px where dots are a few pixels apart, 5 px where they are far apart
+    # (larger dots at full size).
+    return 3 if dot_spacing_px / 2**level < 10 else 5
+
+
+def prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig = MSLConfig(),
+                      min_depth_m: float = MIN_DEPTH_M) -> PreparedReference:
+    """Rectify, measure and binarise the reference image once per device (cached by content).
+
+    Args:
+        reference: (H, W) float32 in [0, 1], the IR camera's image of the pattern on the wall at ``Z_ref``.
+        rig: the device.
+        config: matching parameters.
+        min_depth_m: nearest depth searched, metres.
+    """
     key = (zlib.crc32(np.ascontiguousarray(reference).view(np.uint8)), reference.shape, reference.dtype.str,
-           config.binarize_window, config.binarize_offset, config.window, t_min, n_hyp)
-    if key not in _REFERENCE_CACHE:
-        if len(_REFERENCE_CACHE) >= 4:
-            _REFERENCE_CACHE.pop(next(iter(_REFERENCE_CACHE)))
-        ref_b = binarize(reference, config.binarize_window, config.binarize_offset)
-        _REFERENCE_CACHE[key] = pad_reference(ref_b, t_min, n_hyp, config.window // 2)
-    return _REFERENCE_CACHE[key]
+           rig.ir.K.tobytes(), rig.ir.D.tobytes(), rig.T_projector_from_ir.tobytes(), rig.reference_distance_m,
+           config, min_depth_m)
+    if key in _REFERENCE_CACHE:
+        return _REFERENCE_CACHE[key]
+    ref = np.ascontiguousarray(reference, dtype=np.float32)
+    if rig.ir.has_distortion:
+        ref = cv2.undistort(ref, rig.ir.K, rig.ir.D)
+    R, inv, f_b = _geometry(rig)
+    H = back = z_factor = None
+    if R is not None:
+        H, back, z_factor = _back_maps(rig, R)
+        ref = cv2.warpPerspective(ref, H, (ref.shape[1], ref.shape[0]), flags=cv2.INTER_LINEAR, borderValue=0.0)
+    # The dot spacing, measured where it is cheap and certain: blobs of the full-size reference.
+    spacing = 1.0 / np.sqrt(max(dot_density(detect_dots(ref, 3, 4.0, 0.5)), 1e-6))
+    level = 0
+    while spacing / 2**level > config.max_dot_spacing_px and level < 3:
+        level += 1
+    win = config.window or 2 * int(round((np.sqrt(config.dots_per_window) * spacing / 2**level - 1) / 2)) + 1
+    win = max(win, 5)
+    t_min, n_hyp = _shift_range(rig, inv, f_b, config, min_depth_m)
+    s = 2**level
+    ref_l = _downsample(ref, level)
+    ref_b = detect_dots(ref_l, _dot_px(level, spacing), config.k_noise, config.rel_peak,
+                        config.smooth * spacing / s)
+    ct_min = int(np.floor(t_min / s)) - 1
+    cn = int(np.ceil((t_min + n_hyp - 1) / s)) + 1 - ct_min + 1
+    padded = pad_reference(ref_b, ct_min, cn, win // 2)
+    prep = PreparedReference(level, win // 2, ct_min, cn, padded, float(spacing), H, back, z_factor, inv, f_b)
+    if len(_REFERENCE_CACHE) >= 4:
+        _REFERENCE_CACHE.pop(next(iter(_REFERENCE_CACHE)))
+    _REFERENCE_CACHE[key] = prep
+    return prep
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _eq1(near, lin, s, inv_a, inv_b, inv_c, f_b, z_min, z_max, bf_m, inv_z_ref, depth, d_m):
+    """Full-size shift → depth (eq. 1 with the reference wall's inverse-depth plane
+    ``1/Z_w = a u + b v + c`` at the reference pixel) and ``d_m`` of eq. 1.
+
+    ``near``, ``lin``: the matching level's shift upsampled to full size, nearest and bilinear, in
+    pixels of that level (×``s`` is full size); the bilinear value is taken within a surface (within
+    half a pixel of the nearest one), the nearest at a surface's edges and holes.
+    """
+    H, W = near.shape
+    inv_lo, inv_hi = 1.0 / z_max, 1.0 / z_min
+    for y in nb.prange(H):
+        for x in range(W):
+            t0 = near[y, x]
+            tl = lin[y, x]
+            t = (tl if abs(tl - t0) <= 0.5 else t0) * s
+            inv = inv_a * (x + t) + inv_b * y + inv_c - t / f_b
+            ok = inv >= inv_lo and inv <= inv_hi  # False for NaN
+            depth[y, x] = 1.0 / inv if ok else np.nan
+            d_m[y, x] = bf_m * (inv_z_ref - inv) if ok else np.nan
 
 
 def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig = MSLConfig(),
-              min_depth_m: float = MIN_DEPTH_M) -> MSLResult:
+              min_depth_m: float = MIN_DEPTH_M, prepared: PreparedReference | None = None) -> MSLResult:
     """Structured-light depth from the live IR image and the reference image.
 
     Args:
@@ -127,6 +309,9 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
         rig: the device; the sign of the shift follows from the projector's pose.
         config: matching parameters.
         min_depth_m: nearest depth searched, metres.
+        prepared: :func:`prepare_reference` of ``reference`` with the same rig, config and
+            ``min_depth_m``, held by a caller that processes many frames (else looked up in a cache
+            by the reference's content).
 
     Returns:
         :class:`MSLResult` on the undistorted IR pixel grid (the IR image itself when it has no
@@ -136,24 +321,42 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
     check_image(reference, "H W", name="reference")
     check_same_size(ir.shape, reference.shape, "ir", "reference")
     _check(config, min_depth_m)
+    prep = prepare_reference(reference, rig, config, min_depth_m) if prepared is None else prepared
+    live = np.ascontiguousarray(ir, dtype=np.float32)
     if rig.ir.has_distortion:
-        ir = cv2.undistort(ir, rig.ir.K, rig.ir.D)
-        reference = cv2.undistort(reference, rig.ir.K, rig.ir.D)
-    live_b = binarize(ir, config.binarize_window, config.binarize_offset)
-    t_min, n_hyp = shift_range(rig, config, min_depth_m)
-    r = config.window // 2
-    shift = block_match(live_b, _prepared_reference(reference, config, t_min, n_hyp), t_min, n_hyp, r,
-                           config.max_cost, config.uniqueness)
-    area = config.window * config.window
-    ones = cv2.boxFilter(live_b, cv2.CV_16U, (config.window, config.window), normalize=False, borderType=cv2.BORDER_CONSTANT)
-    shift[ones < config.min_fill * area] = np.nan
-    h, w = ir.shape
-    max_size = int(round(config.speckle_size * (h * w) / (1280 * 960)))
+        live = cv2.undistort(live, rig.ir.K, rig.ir.D)
+    if prep.homography is not None:
+        live = cv2.warpPerspective(live, prep.homography, (live.shape[1], live.shape[0]), flags=cv2.INTER_LINEAR,
+                                   borderValue=0.0)
+    h, w = live.shape
+    s = 2**prep.level
+    live_l = _downsample(live, prep.level)
+    live_b = detect_dots(live_l, _dot_px(prep.level, prep.dot_spacing_px), config.k_noise, config.rel_peak,
+                         config.smooth * prep.dot_spacing_px / s)
+    r = prep.radius
+    shift, conf = block_match(live_b, prep.padded, prep.t_min, prep.n_hyp, r, config.max_cost, config.uniqueness,
+                              config.lr_tolerance, config.min_fill)
+    hl, wl = live_l.shape
+    max_size = int(round(config.speckle_size * (hl * wl) / (1280 * 960)))
     if max_size > 0:
-        shift[remove_speckles(shift, t_min, n_hyp, max_size, config.speckle_range_px)] = np.nan
-    d_m = (-rig.msl_shift_sign * shift).astype(np.float32)
-    depth = msl_disparity_to_depth(d_m, rig.msl_baseline_m, rig.ir.fx, rig.reference_distance_m)
-    depth[(depth < min_depth_m) | (depth > config.max_depth_m)] = np.nan
+        shift[remove_speckles(shift, prep.t_min, prep.n_hyp, max_size, config.speckle_range_px)] = np.nan
+    if s > 1:
+        near = cv2.resize(shift, (w, h), interpolation=cv2.INTER_NEAREST)
+        lin = cv2.resize(shift, (w, h), interpolation=cv2.INTER_LINEAR)
+        conf = cv2.resize(conf, (w, h), interpolation=cv2.INTER_NEAREST)
+    else:
+        near = lin = shift
+    depth = np.empty((h, w), np.float32)
+    d_m = np.empty((h, w), np.float32)
+    a, b, c = (float(v) for v in prep.inv_z_ref)
+    _eq1(near, lin, float(s), a, b, c, float(prep.f_b), float(min_depth_m), float(config.max_depth_m),
+         rig.msl_baseline_m * rig.ir.fx, 1.0 / rig.reference_distance_m, depth, d_m)
+    if prep.homography is not None:
+        # Back to the IR grid: the rectified depth at each IR pixel's rectified position, as IR z.
+        mx, my = prep.back_map[..., 0], prep.back_map[..., 1]
+        depth = cv2.remap(depth, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+        depth *= prep.z_factor
+        conf = cv2.remap(conf, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        d_m = depth_to_msl_disparity(depth, rig.msl_baseline_m, rig.ir.fx, rig.reference_distance_m)
     valid = np.isfinite(depth)
-    d_m[~valid] = np.nan
-    return MSLResult(d_m, depth, valid)
+    return MSLResult(d_m, depth, valid, conf)

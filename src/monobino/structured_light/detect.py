@@ -1,0 +1,87 @@
+"""Speckle detection: which pixels belong to a projector dot, whatever the surface's brightness,
+texture and distance.
+
+The image is first smoothed at about the dot's size (a matched filter: the noise falls faster than
+a dot's peak). A white top-hat at the dot scale (the image minus its morphological opening) keeps what is smaller
+than a dot and brighter than its surroundings: the dots, but neither slow shading nor albedo edges.
+A pixel is 'on' when its top-hat is above the camera's noise (``k`` noise sigmas, the noise measured
+in the image itself) and at least ``rel`` of the strongest top-hat around it. The second test sizes a
+dot by its own peak (like a full width at half maximum), so a bright dot of the reference wall and
+the same dot, dim, on a far wall binarise to blobs of the same size: that is what lets a binary
+window cost compare the two.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+
+def noise_sigma(img: np.ndarray) -> float:
+    """Robust standard deviation of the image's pixel noise, image units.
+
+    The median absolute deviation of a 3×3 high-pass: dots and edges are a small minority of
+    pixels, so the median sees the noise. Computed on every other row, the median on every other
+    pixel of those, to keep it cheap.
+
+    Args:
+        img: (H, W) float32.
+
+    Returns:
+        sigma, same units as ``img``.
+    """
+    sub = np.ascontiguousarray(img[::2])
+    hp = (sub - cv2.blur(sub, (3, 3), borderType=cv2.BORDER_REFLECT))[::2, ::2].ravel()
+    dev = np.abs(hp - _median(hp))
+    # A 3×3 box high-pass keeps sqrt(8/9) of white noise's standard deviation.
+    return float(1.4826 * _median(dev) / np.sqrt(8.0 / 9.0))
+
+
+def _median(x: np.ndarray) -> float:
+    return float(np.partition(x, x.size // 2)[x.size // 2])
+
+
+def dot_response(img: np.ndarray, dot_px: int) -> np.ndarray:
+    """White top-hat: the image minus its opening by a ``dot_px``×``dot_px`` square.
+
+    Args:
+        img: (H, W) float32 in [0, 1].
+        dot_px: odd side of the structuring element, a little more than a dot's diameter, pixels.
+
+    Returns:
+        (H, W) float32 >= 0, image units.
+    """
+    se = cv2.getStructuringElement(cv2.MORPH_RECT, (dot_px, dot_px))
+    return img - cv2.morphologyEx(img, cv2.MORPH_OPEN, se, borderType=cv2.BORDER_REPLICATE)
+
+
+def detect_dots(img: np.ndarray, dot_px: int = 3, k_noise: float = 2.0, rel_peak: float = 0.5,
+                smooth_px: float = 0.6) -> np.ndarray:
+    """1 where a pixel belongs to a projector dot.
+
+    Invariant to an affine change of brightness (gain and offset), since the top-hat ignores the
+    offset and the noise is measured in the same image.
+
+    Args:
+        img: (H, W) float32 in [0, 1].
+        dot_px: odd side of the top-hat's structuring element and of the peak neighbourhood, pixels.
+        k_noise: a dot pixel's top-hat exceeds this many noise sigmas.
+        rel_peak: ... and this fraction of the largest top-hat within ``dot_px`` of it.
+        smooth_px: Gaussian sigma of the matched filter, pixels (0 = none).
+
+    Returns:
+        (H, W) uint8 in {0, 1}.
+    """
+    f = np.ascontiguousarray(img, dtype=np.float32)
+    if smooth_px > 0:
+        f = cv2.GaussianBlur(f, (0, 0), smooth_px)
+    th = dot_response(f, dot_px)
+    s = noise_sigma(f)
+    peak = cv2.dilate(th, cv2.getStructuringElement(cv2.MORPH_RECT, (dot_px, dot_px)), borderType=cv2.BORDER_REPLICATE)
+    return ((th > k_noise * max(s, 1e-6)) & (th >= rel_peak * peak)).view(np.uint8)
+
+
+def dot_density(binary: np.ndarray) -> float:
+    """Dots per pixel of a binarised reference image: connected blobs over the image's area."""
+    n, _ = cv2.connectedComponents(binary, connectivity=8)
+    return (n - 1) / binary.size
