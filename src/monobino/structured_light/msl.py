@@ -47,8 +47,8 @@ class MSLConfig:
     smooth: float = 0.1
     """Gaussian matched filter before detection: its sigma as a fraction of the dot spacing at the
     matching level (0.6 px for dots 6 px apart)."""
-    max_depth_m: float = 4.0
-    """Farthest depth searched, metres."""
+    max_depth_m: float = 4.5
+    """Farthest depth searched, metres (a lit wall at 4 m is covered, not cut by the range)."""
     max_cost: float = 0.5
     """Largest accepted Hamming cost, as a fraction of the window."""
     uniqueness: float = 0.2
@@ -162,20 +162,22 @@ def _back_maps(rig: Rig, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
     return H, back, z_factor.astype(np.float32)
 
 
-def shift_range(rig: Rig, config: MSLConfig, min_depth_m: float = MIN_DEPTH_M) -> tuple[int, int]:
-    """Integer shifts ``t = u_ref - u_live`` (full size, rectified) that cover
-    ``[min_depth_m, config.max_depth_m]`` everywhere in the image → (t_min, n_hyp)."""
+def shift_range(rig: Rig, config: MSLConfig, min_depth_m: float = MIN_DEPTH_M, level: int = 0) -> tuple[int, int]:
+    """Integer shifts ``t = u_ref - u_live`` (rectified pixels at 1/2^level of full size) that cover
+    ``[min_depth_m, config.max_depth_m]`` everywhere in the image, with one more at each end for
+    the subpixel fit → (t_min, n_hyp)."""
     R, inv, f_b = _geometry(rig)
-    return _shift_range(rig, inv, f_b, config, min_depth_m)
+    return _shift_range(rig, inv, f_b, config, min_depth_m, level)
 
 
-def _shift_range(rig: Rig, inv: np.ndarray, f_b: float, config: MSLConfig, min_depth_m: float) -> tuple[int, int]:
+def _shift_range(rig: Rig, inv: np.ndarray, f_b: float, config: MSLConfig, min_depth_m: float,
+                 level: int) -> tuple[int, int]:
     w, h = rig.ir.size
     corners = np.array([[0, 0, 1], [w - 1, 0, 1], [0, h - 1, 1], [w - 1, h - 1, 1]], float)
     inv_w = corners @ inv
-    t = [f_b * (iw - 1.0 / z) for iw in inv_w for z in (min_depth_m, config.max_depth_m)]
-    t_min = int(np.floor(min(t))) - 1
-    t_max = int(np.ceil(max(t))) + 1
+    t = np.array([f_b * (iw - 1.0 / z) for iw in inv_w for z in (min_depth_m, config.max_depth_m)]) / 2**level
+    t_min = int(np.floor(t.min())) - 1
+    t_max = int(np.ceil(t.max())) + 1
     return t_min, t_max - t_min + 1
 
 
@@ -262,13 +264,11 @@ def prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig = MSLCo
         level += 1
     win = config.window or 2 * int(round((np.sqrt(config.dots_per_window) * spacing / 2**level - 1) / 2)) + 1
     win = max(win, 5)
-    t_min, n_hyp = _shift_range(rig, inv, f_b, config, min_depth_m)
     s = 2**level
     ref_l = _downsample(ref, level)
     ref_b = detect_dots(ref_l, _dot_px(level, spacing), config.k_noise, config.rel_peak,
                         config.smooth * spacing / s)
-    ct_min = int(np.floor(t_min / s)) - 1
-    cn = int(np.ceil((t_min + n_hyp - 1) / s)) + 1 - ct_min + 1
+    ct_min, cn = _shift_range(rig, inv, f_b, config, min_depth_m, level)
     padded = pad_reference(ref_b, ct_min, cn, win // 2)
     prep = PreparedReference(level, win // 2, ct_min, cn, padded, float(spacing), H, back, z_factor, inv, f_b)
     if len(_REFERENCE_CACHE) >= 4:
