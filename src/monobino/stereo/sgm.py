@@ -1,21 +1,28 @@
 """Guided semi-global matching: GSM applied to a classical census cost volume, then SGM.
 
 The census Hamming cost ``C ∈ [0, 1]`` becomes a score ``S = 1 - C ≥ 0``; GSM peaks the scores
-at the hints (:func:`monobino.stereo.gsm.gsm_modulate`), and ``1 - S'`` is aggregated by SGM along
-8 paths. Only the hinted pixels' costs change, but their advantage spreads to the neighbours
-through the smoothness terms: hints at 10% of the pixels steer the whole surface.
+at the hints (the formula of :func:`monobino.stereo.gsm.gsm_modulate`), and ``1 - S'`` is
+aggregated by SGM along 8 paths. Only the hinted pixels' costs change, but their advantage spreads
+to the neighbours through the smoothness terms: hints at 10% of the pixels steer the whole surface.
+
+Memory is one (H, W, D) int16 volume, the sum of the paths (0.5 GB at 1280×960 with 208
+disparities): the matching costs are integers (``C`` × :data:`COST_SCALE`), computed on the fly row
+by row in each of three sweeps (the two horizontal paths, rows in parallel; the three paths from
+above; the three from below), never stored as a volume.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import cv2
 import numba as nb
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from monobino.errors import check_image, check_same_size
-from monobino.stereo.gsm import GSMConfig, gsm_modulate
+from monobino.stereo.gsm import GSMConfig
 
 
 @dataclass(frozen=True)
@@ -59,97 +66,204 @@ def _census(img, r):
     return out
 
 
-@nb.njit(parallel=True, cache=True)
-def _census_cost(cl, cr, nd, nbits):
-    h, w = cl.shape
-    cost = np.empty((h, w, nd), np.float32)
-    inv = np.float32(1.0 / nbits)
-    for y in nb.prange(h):
-        for x in range(w):
-            a = cl[y, x]
-            for d in range(nd):
-                if x - d >= 0:
-                    v = a ^ cr[y, x - d]
-                    cnt = 0
-                    while v:
-                        v &= v - np.uint64(1)
-                        cnt += 1
-                    cost[y, x, d] = cnt * inv
-                else:
-                    cost[y, x, d] = np.float32(0.5)
-    return cost
+@intrinsic
+def _popcount(typingctx, x):
+    """Number of set bits of a uint64 (one instruction where the CPU has it)."""
+    sig = types.uint64(types.uint64)
+
+    def codegen(context, builder, signature, args):
+        fn = builder.module.declare_intrinsic("llvm.ctpop", [ir.IntType(64)])
+        return builder.call(fn, args)
+
+    return sig, codegen
 
 
-@nb.njit(cache=True, inline="always")
-def _step(cost_px, prev, out_px, acc_px, p1, p2):
-    nd = cost_px.shape[0]
-    mprev = prev[0]
-    for d in range(1, nd):
-        mprev = min(mprev, prev[d])
+# Costs are integers (stored as float32 for the arithmetic, int16 in the aggregated volume): the
+# census cost as a fraction of the bits, block-averaged, times COST_SCALE. Path costs stay within
+# [-(lam - 1) COST_SCALE, COST_SCALE + P2] and their sum over 8 paths within int16.
+COST_SCALE = 300
+
+
+@nb.njit(inline="always", boundscheck=False)
+def _raw_px(cl, cr, y, x, nd, half, out):
+    """Census Hamming counts of left pixel (y, x) against right pixels x - d, d < nd."""
+    a = cl[y, x]
+    top = min(nd, x + 1)
+    for d in range(top):
+        out[d] = np.float32(_popcount(a ^ cr[y, x - d]))
+    for d in range(top, nd):
+        out[d] = half
+
+
+@nb.njit(inline="always", boundscheck=False)
+def _cost_px(vsum, y, x, hints, lam, sigma, scale, br, out):
+    """Block-averaged cost of pixel (y, x) from the column sums ``vsum`` (W, D) over the block's
+    rows (replicated borders), GSM-modulated where (y, x) has a hint; integers in COST_SCALE units."""
+    w, nd = vsum.shape
+    out[:] = 0
+    for i in range(-br, br + 1):
+        xi = min(max(x + i, 0), w - 1)
+        for d in range(nd):
+            out[d] += vsum[xi, d]
     for d in range(nd):
-        best = prev[d]
-        if d > 0:
-            best = min(best, prev[d - 1] + p1)
-        if d < nd - 1:
-            best = min(best, prev[d + 1] + p1)
-        best = min(best, mprev + p2)
-        v = cost_px[d] + best - mprev
-        out_px[d] = v
-        acc_px[d] += v
+        out[d] = np.floor(out[d] * scale + np.float32(0.5))
+    g = hints[y, x]
+    if np.isfinite(g):
+        # GSM on the score S - C: C' = S - lam exp(-(d - g)^2 / 2 sigma^2) (S - C). Beyond 7 sigma
+        # the Gaussian times the largest score is below half a unit: C' = S exactly.
+        lo = max(0, int(np.ceil(g - 7 * sigma)))
+        hi = min(nd, int(np.floor(g + 7 * sigma)) + 1)
+        for d in range(nd):
+            if d < lo or d >= hi:
+                out[d] = np.float32(COST_SCALE)
+            else:
+                f = np.float32(lam * np.exp(-((d - g) ** 2) / (2 * sigma * sigma)))
+                out[d] = np.floor(np.float32(COST_SCALE) - f * (np.float32(COST_SCALE) - out[d]) + np.float32(0.5))
 
 
-@nb.njit(parallel=True, cache=True)
-def _aggregate(cost, grey, p1, p2, edge_scale):
-    h, w, nd = cost.shape
-    acc = np.zeros((h, w, nd), np.float32)
-    # Horizontal paths: rows are independent.
-    for y in nb.prange(h):
-        for dx in (1, -1):
-            prev = np.empty(nd, np.float32)
-            cur = np.empty(nd, np.float32)
-            x0 = 0 if dx == 1 else w - 1
-            prev[:] = cost[y, x0]
-            acc[y, x0] += prev
-            x = x0 + dx
-            while 0 <= x < w:
-                pp2 = max(p1 * 1.01, p2 / (1 + abs(grey[y, x] - grey[y, x - dx]) / edge_scale))
-                _step(cost[y, x], prev, cur, acc[y, x], p1, pp2)
-                prev, cur = cur, prev
-                x += dx
-    # Vertical and diagonal paths: row after row, pixels of a row in parallel.
-    for dy in (1, -1):
-        for dx in (-1, 0, 1):
-            prev_row = np.empty((w, nd), np.float32)
-            cur_row = np.empty((w, nd), np.float32)
-            y0 = 0 if dy == 1 else h - 1
+@nb.njit(inline="always", boundscheck=False)
+def _step(c, prev, out, p1, p2):
+    """One SGM path step: out = c + min(prev, prev±1 + p1, min(prev) + p2) - min(prev)."""
+    nd = c.shape[0]
+    m = prev[0]
+    for d in range(1, nd):
+        m = min(m, prev[d])
+    far = m + p2
+    out[0] = c[0] + min(min(prev[0], prev[1] + p1), far) - m
+    for d in range(1, nd - 1):
+        out[d] = c[d] + min(min(prev[d], min(prev[d - 1], prev[d + 1]) + p1), far) - m
+    out[nd - 1] = c[nd - 1] + min(min(prev[nd - 1], prev[nd - 2] + p1), far) - m
+
+
+@nb.njit(inline="always")
+def _p2(grey, y0, x0, y1, x1, p1, p2, edge_scale):
+    """The large penalty between two neighbours, lowered across a grey-level edge."""
+    return np.float32(max(p1 + 1, np.floor(p2 / (1 + abs(grey[y0, x0] - grey[y1, x1]) / edge_scale))))
+
+
+@nb.njit(inline="always", boundscheck=False)
+def _row_sums(cl, cr, y, x, nd, half, br, tmp, vsum_px):
+    """Column sum over the block rows of row y at column x (replicated borders)."""
+    h = cl.shape[0]
+    vsum_px[:] = 0
+    for j in range(-br, br + 1):
+        _raw_px(cl, cr, min(max(y + j, 0), h - 1), x, nd, half, tmp)
+        vsum_px += tmp
+
+
+@nb.njit(inline="always", boundscheck=False)
+def _advance_px(cl, cr, y, dy, x, nd, half, br, tmp, vsum_px):
+    """Column sum at column x of row y + dy from that of row y."""
+    h = cl.shape[0]
+    yin = min(max(y + dy * (br + 1), 0), h - 1)
+    yout = min(max(y - dy * br, 0), h - 1)
+    if yin != yout:
+        _raw_px(cl, cr, yin, x, nd, half, tmp)
+        vsum_px += tmp
+        _raw_px(cl, cr, yout, x, nd, half, tmp)
+        vsum_px -= tmp
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _horizontal(cl, cr, grey, hints, nd, half, br, scale, lam, sigma, p1, p2, edge_scale, nstrips, acc):
+    """Left-to-right and right-to-left paths, rows in parallel strips: acc = their sum."""
+    h, w = grey.shape
+    rows_per = (h + nstrips - 1) // nstrips
+    for s in nb.prange(nstrips):
+        y0 = s * rows_per
+        y1 = min(h, y0 + rows_per)
+        if y0 >= y1:
+            continue
+        tmp = np.empty(nd, np.float32)
+        vsum = np.empty((w, nd), np.float32)
+        cost = np.empty((w, nd), np.float32)
+        fwd = np.empty((w, nd), np.float32)
+        pp = np.empty((2, nd), np.float32)
+        for y in range(y0, y1):
             for x in range(w):
-                prev_row[x] = cost[y0, x]
-                acc[y0, x] += cost[y0, x]
-            y = y0 + dy
-            while 0 <= y < h:
-                for x in nb.prange(w):
-                    xs = x - dx
-                    if xs < 0 or xs >= w:
-                        cur_row[x] = cost[y, x]
-                        acc[y, x] += cost[y, x]
-                    else:
-                        pp2 = max(p1 * 1.01, p2 / (1 + abs(grey[y, x] - grey[y - dy, xs]) / edge_scale))
-                        _step(cost[y, x], prev_row[xs], cur_row[x], acc[y, x], p1, pp2)
-                prev_row, cur_row = cur_row, prev_row
-                y += dy
-    return acc
+                if y == y0:
+                    _row_sums(cl, cr, y, x, nd, half, br, tmp, vsum[x])
+                else:
+                    _advance_px(cl, cr, y - 1, 1, x, nd, half, br, tmp, vsum[x])
+            for x in range(w):
+                _cost_px(vsum, y, x, hints, lam, sigma, scale, br, cost[x])
+            # Ping-pong path buffers by index (not by swapping names: parallel loops must not rebind arrays).
+            pp[0] = cost[0]
+            fwd[0] = cost[0]
+            j = 0
+            for x in range(1, w):
+                _step(cost[x], pp[j], pp[1 - j], p1, _p2(grey, y, x, y, x - 1, p1, p2, edge_scale))
+                fwd[x] = pp[1 - j]
+                j = 1 - j
+            pp[0] = cost[w - 1]
+            j = 0
+            for d in range(nd):
+                acc[y, w - 1, d] = np.int16(fwd[w - 1, d] + pp[0, d])
+            for x in range(w - 2, -1, -1):
+                _step(cost[x], pp[j], pp[1 - j], p1, _p2(grey, y, x, y, x + 1, p1, p2, edge_scale))
+                for d in range(nd):
+                    acc[y, x, d] = np.int16(fwd[x, d] + pp[1 - j, d])
+                j = 1 - j
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _column_sums(cl, cr, y, dy, first, nd, half, br, tmp, vsum):
+    """Block-row column sums of row y, all pixels in parallel: from scratch (``first``) or
+    advanced from row y - dy."""
+    w = cl.shape[1]
+    for x in nb.prange(w):
+        if first:
+            _row_sums(cl, cr, y, x, nd, half, br, tmp[x], vsum[x])
+        else:
+            _advance_px(cl, cr, y - dy, dy, x, nd, half, br, tmp[x], vsum[x])
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _vertical_row(vsum, y, dy, first, grey, hints, lam, sigma, scale, br, p1, p2, edge_scale, cost, prev, cur, acc):
+    """Row y of the three paths from row y - dy, all pixels in parallel: acc[y] += their sum."""
+    w, nd = vsum.shape
+    for x in nb.prange(w):
+        _cost_px(vsum, y, x, hints, lam, sigma, scale, br, cost[x])
+        for k in range(3):
+            xs = x - (k - 1)
+            if first or xs < 0 or xs >= w:
+                cur[k, x] = cost[x]
+            else:
+                _step(cost[x], prev[k, xs], cur[k, x], p1, _p2(grey, y, x, y - dy, xs, p1, p2, edge_scale))
+        for d in range(nd):
+            acc[y, x, d] += np.int16(cur[0, x, d] + cur[1, x, d] + cur[2, x, d])
+
+
+@nb.njit(cache=True)
+def _vertical(cl, cr, grey, hints, nd, half, br, scale, lam, sigma, p1, p2, edge_scale, dy, acc):
+    """The three paths that come from the previous row in direction ``dy`` (two diagonals and the
+    vertical), row after row: acc += their sum."""
+    h, w = grey.shape
+    vsum = np.empty((w, nd), np.float32)
+    cost = np.empty((w, nd), np.float32)
+    tmp = np.empty((w, nd), np.float32)
+    bufs = np.empty((2, 3, w, nd), np.float32)
+    y0 = 0 if dy == 1 else h - 1
+    i = 0
+    y = y0
+    while 0 <= y < h:
+        _column_sums(cl, cr, y, dy, y == y0, nd, half, br, tmp, vsum)
+        _vertical_row(vsum, y, dy, y == y0, grey, hints, lam, sigma, scale, br, p1, p2, edge_scale, cost,
+                      bufs[i], bufs[1 - i], acc)
+        i = 1 - i
+        y += dy
 
 
 @nb.njit(parallel=True, cache=True)
 def _select(acc, uniqueness, lr_max_diff):
     h, w, nd = acc.shape
     disp = np.full((h, w), np.nan, np.float32)
-    best_r = np.zeros((h, w), np.int32)
     for y in nb.prange(h):
         # Right-view winners from the same volume: pixel q of the right image sees (q + d, d).
+        best_r = np.zeros(w, np.int32)
         for q in range(w):
             bd = 0
-            bv = np.inf
+            bv = 1 << 30
             for d in range(nd):
                 x = q + d
                 if x >= w:
@@ -157,14 +271,14 @@ def _select(acc, uniqueness, lr_max_diff):
                 if acc[y, x, d] < bv:
                     bv = acc[y, x, d]
                     bd = d
-            best_r[y, q] = bd
+            best_r[q] = bd
         for x in range(w):
             a = acc[y, x]
             bd = 0
             for d in range(1, nd):
                 if a[d] < a[bd]:
                     bd = d
-            second = np.inf
+            second = 1 << 30
             for d in range(nd):
                 if abs(d - bd) > 1 and a[d] < second:
                     second = a[d]
@@ -174,10 +288,10 @@ def _select(acc, uniqueness, lr_max_diff):
                 continue
             sub = np.float32(bd)
             if 0 < bd < nd - 1:
-                den = a[bd - 1] - 2 * a[bd] + a[bd + 1]
+                den = np.float32(a[bd - 1]) - 2 * np.float32(a[bd]) + np.float32(a[bd + 1])
                 if den > 0:
-                    sub = bd + 0.5 * (a[bd - 1] - a[bd + 1]) / den
-            if lr_max_diff > 0 and abs(best_r[y, x - bd] - bd) > lr_max_diff:
+                    sub = bd + 0.5 * (np.float32(a[bd - 1]) - np.float32(a[bd + 1])) / den
+            if lr_max_diff > 0 and abs(best_r[x - bd] - bd) > lr_max_diff:
                 continue
             disp[y, x] = sub
     return disp
@@ -205,16 +319,28 @@ def guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: i
     nbits = (2 * r + 1) ** 2 - 1
     if nbits > 64:
         raise ValueError(f"census_radius: at most 3 (64-bit codes), got {r}")
-    left = left.astype(np.float32)
+    left = np.ascontiguousarray(left, dtype=np.float32)
     if num_disparities < 1:
         raise ValueError(f"num_disparities: must be >= 1, got {num_disparities}")
-    cost = _census_cost(_census(left, r), _census(right.astype(np.float32), r), int(num_disparities), nbits)
-    if config.block > 1:
-        cost = cv2.blur(cost, (config.block, config.block), borderType=cv2.BORDER_REPLICATE).reshape(cost.shape)
-    if hints is not None and np.isfinite(hints).any():
-        check_same_size(left.shape, hints.shape, "left", "hints")
-        # Only the hinted pixels change: modulate those rows of the volume, not a full (H, W, D) copy.
-        ys, xs = np.nonzero(np.isfinite(hints))
-        cost[ys, xs] = 1.0 - gsm_modulate(1.0 - cost[ys, xs], hints[ys, xs], config.gsm.lam, config.gsm.sigma)
-    acc = _aggregate(cost, left, np.float32(config.p1), np.float32(config.p2), np.float32(config.edge_scale))
+    nd = int(num_disparities)
+    if hints is None:
+        hints = np.full(left.shape, np.nan, np.float32)
+    check_same_size(left.shape, hints.shape, "left", "hints")
+    hints = np.ascontiguousarray(hints, dtype=np.float32)
+    cl, cr = _census(left, r), _census(np.ascontiguousarray(right, dtype=np.float32), r)
+    br = max(config.block, 1) // 2
+    scale = np.float32(COST_SCALE / ((2 * br + 1) ** 2 * nbits))
+    half = np.float32(nbits // 2)
+    lam, sigma = np.float32(config.gsm.lam), np.float32(config.gsm.sigma)
+    p1, p2 = np.float32(round(config.p1 * COST_SCALE)), np.float32(round(config.p2 * COST_SCALE))
+    if config.gsm.lam < 1 or 8 * max(COST_SCALE + p2, (config.gsm.lam - 1) * COST_SCALE) > 32767:
+        raise ValueError(f"sgm.p2, sgm.gsm.lam: the 8-path sums must fit int16 (p2 <= 12.6, 1 <= lam <= 14.6), "
+                         f"got {config.p2}, {config.gsm.lam}")
+    edge = np.float32(config.edge_scale)
+    # One (H, W, D) int16 volume: the sum of the 8 paths' costs. Matching costs are computed on the
+    # fly, row by row, in each of the three sweeps.
+    acc = np.empty((left.shape[0], left.shape[1], nd), np.int16)
+    _horizontal(cl, cr, left, hints, nd, half, br, scale, lam, sigma, p1, p2, edge, nb.get_num_threads() * 2, acc)
+    for dy in (1, -1):
+        _vertical(cl, cr, left, hints, nd, half, br, scale, lam, sigma, p1, p2, edge, dy, acc)
     return _select(acc, np.float32(config.uniqueness), np.float32(config.lr_max_diff))
