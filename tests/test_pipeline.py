@@ -52,3 +52,20 @@ def test_every_layout_matches_as_well_as_the_rectified_ir_right_rig(ir_left, rot
     msl = run_pipeline(cap, "msl")
     mm = disparity_metrics(msl.disparity, gt, missing="skip")
     assert mm.density > 30 and mm.bad_2 < 2, mm
+
+
+def test_a_stream_gives_what_run_gives_frame_after_frame(tiny_capture):
+    from monobino.errors import MonobinoError
+    from monobino.pipeline import DepthStream
+
+    cap = tiny_capture
+    stream = DepthStream(cap.rig, cap.reference, "guided-sgm+fill")
+    for ir in (cap.ir, cap.ir_off, cap.ir):
+        res = stream.process(cap.rgb, ir)
+        one = run_pipeline(cap, "guided-sgm+fill", projector="on" if ir is cap.ir else "off")
+        np.testing.assert_array_equal(res.disparity, one.disparity)
+        np.testing.assert_array_equal(res.depth_m, one.depth_m)
+        np.testing.assert_array_equal(res.msl.confidence, one.msl.confidence)
+    assert set(stream.timings) == {"structured light", "reprojection and hints", "rectify", "matcher", "back to the RGB image"}
+    with pytest.raises(MonobinoError, match="rgb: size"):
+        stream.process(cap.rgb[:-2], cap.ir)

@@ -174,7 +174,7 @@ def cmd_run(args: RunArgs) -> None:
     check_method(method)
     folders = find_captures(args.capture) if args.capture.is_dir() else [args.capture]
     single = len(folders) == 1 and folders[0] == args.capture
-    done = []
+    done, busy = [], []
     for folder in tqdm(folders, desc="run", unit="capture", disable=single):
         try:
             capture = read_capture(folder)
@@ -191,11 +191,14 @@ def cmd_run(args: RunArgs) -> None:
                      {"pipeline (rectify, structured light, hints, matching)": seconds},
                      res.msl_confidence(capture.rig))
         done.append((folder.name, f"{folder.name}/report.html", f"{100 * np.isfinite(res.depth_m).mean():.1f}%"))
+        busy.append(time.perf_counter() - t0)
         print(f"{folder.name}: {method}: {100 * np.isfinite(res.disparity).mean():.1f}% of pixels with depth, "
               f"structured light {100 * res.msl.density:.1f}%, {seconds:.2f} s; wrote {out}")
     if not single:
         write_index(args.out / "index.html", f"monobino run: {args.capture}", done)
-        print(f"{len(done)} of {len(folders)} captures; index in {args.out / 'index.html'}")
+        steady = busy[1:] or busy  # the first frame compiles and fills the caches
+        rate = f"; {len(steady) / sum(steady):.2f} frames/s after the first" if steady else ""
+        print(f"{len(done)} of {len(folders)} captures{rate}; index in {args.out / 'index.html'}")
 
 
 def cmd_simulate(args: SimulateArgs) -> None:
@@ -334,6 +337,9 @@ def main(argv: list[str] | None = None) -> int:
     for cls, fn in COMMANDS.values():
         if isinstance(args, cls):
             try:
+                from monobino.threads import configure_threads
+
+                configure_threads()
                 fn(args)
             except MonobinoError as e:
                 print(f"monobino: error: {e}", file=sys.stderr)

@@ -1,4 +1,4 @@
-"""The whole chain on one capture: rectify, structured light, reprojection, hints, stereo.
+"""The whole chain, frame by frame: structured light, reprojection, hints, rectify, stereo.
 
 ``rgb, ir, reference → MSL (IR frame) → Z'_m in the RGB camera → d'_m hints → stereo → disparity
 and depth aligned with the original RGB image``.
@@ -6,13 +6,14 @@ and depth aligned with the original RGB image``.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from monobino.errors import MonobinoError
+from monobino.errors import MonobinoError, check_image, check_same_size
 from monobino.io.capture import Capture
 from monobino.io.images import rgb_to_grey
 from monobino.reproject import (MIN_DEPTH_M, depth_to_disparity, disparity_range, disparity_to_depth, ir_depth_to_rgb,
@@ -21,7 +22,8 @@ from monobino.rig import Rectification, Rig, rectification
 from monobino.stereo import GuidedSGMConfig, SGBMConfig, guided_sgm_disparity, sgbm_disparity
 from monobino.stereo.fill import FILL_SUFFIX, fill_holes
 from monobino.stereo.start import classical_start
-from monobino.structured_light import MSLConfig, MSLResult, msl_depth
+from monobino.structured_light import MSLConfig, MSLResult, msl_depth, prepare_reference
+from monobino.structured_light.msl import PreparedReference
 
 MODELS_DIR = Path(__file__).parent / "models"
 """The bundled trained networks, ``NAME.pt`` (see ``MODEL_CARD.md`` there)."""
@@ -118,7 +120,8 @@ def rig_disparity_range(rect: Rectification, min_depth_m: float = MIN_DEPTH_M) -
 
 
 def msl_hints(ir: np.ndarray, capture: Capture, rect: Rectification, config: MSLConfig = MSLConfig(),
-              msl: MSLResult | None = None, min_depth_m: float = MIN_DEPTH_M) -> tuple[np.ndarray, np.ndarray, MSLResult]:
+              msl: MSLResult | None = None, min_depth_m: float = MIN_DEPTH_M,
+              prepared: PreparedReference | None = None) -> tuple[np.ndarray, np.ndarray, MSLResult]:
     """Structured light on ``ir``, moved into the rectified RGB view: ``Z'_m`` and the dense hint
     disparity ``d'_m`` (before sparsification).
 
@@ -129,13 +132,14 @@ def msl_hints(ir: np.ndarray, capture: Capture, rect: Rectification, config: MSL
         config: structured-light settings.
         msl: a result already computed for ``ir``.
         min_depth_m: nearest depth searched, metres.
+        prepared: the reference prepared once (:func:`monobino.structured_light.prepare_reference`).
 
     Returns:
         ``z_rect`` (H, W) float32 metres and ``disparity`` (H, W) float32 pixels in the rectified
         left view (NaN = none), and the raw IR-frame result.
     """
     if msl is None:
-        msl = msl_depth(ir, capture.reference, capture.rig, config, min_depth_m)
+        msl = msl_depth(ir, capture.reference, capture.rig, config, min_depth_m, prepared)
     z_rect = ir_depth_to_rgb(msl.depth_m, capture.rig, K_rect=rect.K, R_rect_from_rgb=rect.R_rect_from_rgb)
     return z_rect, depth_to_disparity(z_rect, rect.baseline_m, rect.focal_px), msl
 
@@ -175,9 +179,92 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
     raise MonobinoError(f"--method: '{method}' is not a stereo matcher")
 
 
+class DepthStream:
+    """Frames of one device, one after another (a camera loop, or a folder of captures of one rig).
+
+    Everything that does not change between frames is made once, when the stream is built: the
+    rectification maps, the prepared reference image (binarised, laid out, rectified with the
+    projector), the disparity range and the loaded network. :meth:`process` then turns an
+    (RGB, IR) pair into a :class:`DepthResult`, and leaves the time of each stage in
+    :attr:`timings` (seconds).
+
+    Args:
+        rig: the device.
+        reference: (H, W) float32 in [0, 1], its reference image.
+        method: one of :data:`METHODS` or a network checkpoint path.
+        config: settings.
+    """
+
+    def __init__(self, rig: Rig, reference: np.ndarray, method: str = DEFAULT_METHOD,
+                 config: PipelineConfig = PipelineConfig()):
+        check_method(method)
+        check_image(reference, "H W", name="reference")
+        self.rig, self.reference, self.method, self.config = rig, reference, method, config
+        self.rect = rectification(rig)
+        self.num_disparities = rig_disparity_range(self.rect, config.min_depth_m)
+        self.prepared = prepare_reference(reference, rig, config.msl, config.min_depth_m)
+        if is_network(method.removesuffix(FILL_SUFFIX)):
+            _network(method.removesuffix(FILL_SUFFIX), config.device)
+        self.timings: dict[str, float] = {}
+
+    def process(self, rgb: np.ndarray, ir: np.ndarray, msl: MSLResult | None = None,
+                hints: np.ndarray | None = None) -> DepthResult:
+        """Depth for one frame.
+
+        Args:
+            rgb: (H, W, 3) float32 in [0, 1], the RGB image.
+            ir: (H, W) float32 in [0, 1], the IR image (projector on, or off for a passive pair).
+            msl: a structured-light result already computed for ``ir``.
+            hints: (H, W) float32 hint disparity in the rectified left view, pixels, NaN = none, to
+                use instead of the structured light's (e.g. sparse GT samples, the paper's Table 1).
+        """
+        check_image(rgb, "H W 3", name="rgb")
+        check_image(ir, "H W", name="ir")
+        check_same_size(self.reference.shape, rgb.shape, "reference", "rgb")
+        check_same_size(self.reference.shape, ir.shape, "reference", "ir")
+        cfg, rect, rig = self.config, self.rect, self.rig
+        self.timings = {}
+        clock = time.perf_counter()
+
+        def lap(stage: str) -> None:
+            nonlocal clock
+            now = time.perf_counter()
+            self.timings[stage] = now - clock
+            clock = now
+
+        if msl is None:
+            msl = msl_depth(ir, self.reference, rig, cfg.msl, cfg.min_depth_m, self.prepared)
+        lap("structured light")
+        capture = Capture(rgb, ir, self.reference, rig)
+        z_rect, hint_dense, msl = msl_hints(ir, capture, rect, cfg.msl, msl, cfg.min_depth_m)
+        if hints is None:
+            hints = sample_hints(hint_dense, cfg.hint_fraction, cfg.hint_seed, cfg.hint_grid)
+        lap("reprojection and hints")
+        if self.method == "msl":
+            disp_rect = hint_dense
+        else:
+            left, right = rect.rectify_rgb(rgb), rect.rectify_ir(ir)
+            lap("rectify")
+            disp_rect = match_rectified(self.method, left, right, hints, self.num_disparities, cfg, hint_dense)
+            lap("matcher")
+        depth_rect = disparity_to_depth(disp_rect, rect.baseline_m, rect.focal_px)
+        result = DepthResult(
+            method=self.method,
+            disparity=rect.to_original_rgb(disp_rect),
+            depth_m=rect.depth_to_original_rgb(depth_rect),
+            msl_depth_m=rect.depth_to_original_rgb(z_rect),
+            hints=hints,
+            msl=msl,
+            rectification=rect,
+        )
+        lap("back to the RGB image")
+        return result
+
+
 def run_pipeline(capture: Capture, method: str = DEFAULT_METHOD, config: PipelineConfig = PipelineConfig(),
                  projector: str = "on", msl: MSLResult | None = None, hints: np.ndarray | None = None) -> DepthResult:
-    """Run ``method`` on ``capture``.
+    """Run ``method`` on ``capture`` (a :class:`DepthStream` of one frame; what a stream prepares
+    once is cached, so calling this frame after frame costs little more).
 
     Args:
         capture: the frame.
@@ -198,22 +285,4 @@ def run_pipeline(capture: Capture, method: str = DEFAULT_METHOD, config: Pipelin
         if capture.ir_off is None:
             raise MonobinoError(f"{capture.name or 'capture'}: no ir_off.png (projector off) in this capture")
         ir = capture.ir_off
-    rect = rectification(capture.rig)
-    z_rect, hint_dense, msl = msl_hints(ir, capture, rect, config.msl, msl, config.min_depth_m)
-    if hints is None:
-        hints = sample_hints(hint_dense, config.hint_fraction, config.hint_seed, config.hint_grid)
-    if method == "msl":
-        disp_rect = hint_dense
-    else:
-        disp_rect = match_rectified(method, rect.rectify_rgb(capture.rgb), rect.rectify_ir(ir), hints,
-                                    rig_disparity_range(rect, config.min_depth_m), config, hint_dense)
-    depth_rect = disparity_to_depth(disp_rect, rect.baseline_m, rect.focal_px)
-    return DepthResult(
-        method=method,
-        disparity=rect.to_original_rgb(disp_rect),
-        depth_m=rect.depth_to_original_rgb(depth_rect),
-        msl_depth_m=rect.depth_to_original_rgb(z_rect),
-        hints=hints,
-        msl=msl,
-        rectification=rect,
-    )
+    return DepthStream(capture.rig, capture.reference, method, config).process(capture.rgb, ir, msl, hints)

@@ -71,8 +71,12 @@ def rgb_to_grey(rgb: np.ndarray) -> np.ndarray:
     return (rgb @ BT601_WEIGHTS.astype(rgb.dtype)).astype(rgb.dtype)
 
 
+PNG_COMPRESSION = [cv2.IMWRITE_PNG_COMPRESSION, 1]
+"""Fast zlib level: a third of the default's encoding time for files about 10% larger."""
+
+
 def _encode_png(img: np.ndarray, path: Path) -> bytes:
-    ok, buf = cv2.imencode(".png", img)
+    ok, buf = cv2.imencode(".png", img, PNG_COMPRESSION)
     if not ok:
         raise OSError(f"{path}: PNG encoding failed")
     return buf.tobytes()

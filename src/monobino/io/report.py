@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from monobino.atomic import atomic_write_text
+from monobino.io.images import PNG_COMPRESSION
 
 STYLE = """
 body { font-family: system-ui, sans-serif; margin: 1.5em; color: #222; }
@@ -40,10 +41,13 @@ window.addEventListener("load", () => {
 """
 
 
-def png_uri(img: np.ndarray) -> str:
-    """A ``data:`` URI of a float image in [0, 1] ((H, W) or (H, W, 3) RGB) as 8-bit PNG."""
+def png_uri(img: np.ndarray, max_width: int = 640) -> str:
+    """A ``data:`` URI of a float image in [0, 1] ((H, W) or (H, W, 3) RGB) as 8-bit PNG, reduced to
+    at most ``max_width`` pixels wide (a page shows it at that size; the files keep full size)."""
     q = np.clip(np.rint(np.nan_to_num(img) * 255), 0, 255).astype(np.uint8)
-    ok, buf = cv2.imencode(".png", q[..., ::-1] if q.ndim == 3 else q)
+    if q.shape[1] > max_width:
+        q = cv2.resize(q, (max_width, round(q.shape[0] * max_width / q.shape[1])), interpolation=cv2.INTER_AREA)
+    ok, buf = cv2.imencode(".png", q[..., ::-1] if q.ndim == 3 else q, PNG_COMPRESSION)
     if not ok:
         raise OSError("PNG encoding failed")
     return "data:image/png;base64," + base64.b64encode(buf.tobytes()).decode()

@@ -1,0 +1,99 @@
+"""Frame rate and peak memory of the whole pipeline, per stage, at 640×480 and 1280×960, per method.
+
+A simulated room (seed 7) is written once per preset as a capture folder. Each (preset, method)
+then runs in a fresh process, as ``monobino run`` over a folder of captures would: the capture is
+read from disk, a :class:`~monobino.pipeline.DepthStream` processes it, and the result folder is
+written, frame after frame; the first frame (compilation, caches, model load) is left out of the
+means. Peak memory is the process's maximum resident set. Last line:
+``default_fps_full=<x> default_fps_half=<y>``.
+
+    .venv/bin/python benchmarks/pipeline_speed.py [--frames 4] [--methods ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+STAGES = ("load", "structured light", "reprojection and hints", "rectify", "matcher", "back to the RGB image", "write")
+
+
+def child(capture_dir: str, method: str, frames: int) -> None:
+    import numba
+
+    from monobino.io.capture import read_capture
+    from monobino.io.results import write_result
+    from monobino.pipeline import DepthStream
+
+    cap = read_capture(capture_dir)
+    stream = DepthStream(cap.rig, cap.reference, method)
+    rows = []
+    with tempfile.TemporaryDirectory() as out:
+        for _ in range(frames):
+            t0 = time.perf_counter()
+            cap = read_capture(capture_dir)
+            t1 = time.perf_counter()
+            res = stream.process(cap.rgb, cap.ir)
+            t2 = time.perf_counter()
+            write_result(Path(out) / "result", cap, res.disparity, res.depth_m, res.msl_depth_m, method,
+                         msl_confidence=res.msl_confidence(cap.rig))
+            t3 = time.perf_counter()
+            rows.append({"load": t1 - t0, **stream.timings, "write": t3 - t2, "frame": t3 - t0, "process": t2 - t1})
+    steady = rows[1:] or rows
+    mean = {k: sum(r.get(k, 0.0) for r in steady) / len(steady) for k in rows[0]}
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps({"mean": mean, "peak_mb": peak_mb, "threads": numba.get_num_threads()}))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=4, help="frames per (preset, method); the first is left out")
+    ap.add_argument("--methods", nargs="+", default=None, help="default: every classical method and the default network")
+    ap.add_argument("--presets", nargs="+", default=["half", "full"])
+    ap.add_argument("--child", nargs=3, metavar=("CAPTURE", "METHOD", "FRAMES"), help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        child(args.child[0], args.child[1], int(args.child[2]))
+        return
+
+    from monobino.io.capture import write_capture
+    from monobino.pipeline import DEFAULT_METHOD, NETWORK_METHODS
+    from monobino.rig import preset
+    from monobino.simulate import SceneConfig, SimConfig, simulate_capture
+
+    methods = args.methods or [DEFAULT_METHOD, "guided-sgm", "sgbm+fill", "msl"] + list(NETWORK_METHODS[:1])
+    fps = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        print("| preset | method | " + " | ".join(STAGES) + " | s / frame | fps | peak GB |")
+        print("|---|---|" + "---|" * (len(STAGES) + 3))
+        for name in args.presets:
+            rig = preset(name)
+            folder = Path(tmp) / name
+            write_capture(simulate_capture(rig, 7, SimConfig(scene=SceneConfig(textured_fraction=0.0))), folder)
+            for method in methods:
+                out = subprocess.run([sys.executable, __file__, "--child", str(folder), method, str(args.frames)],
+                                     capture_output=True, text=True)
+                if out.returncode != 0:
+                    print(f"| {name} | {method} | failed: {out.stderr.strip().splitlines()[-1]} |")
+                    continue
+                rec = json.loads(out.stdout.strip().splitlines()[-1])
+                m = rec["mean"]
+                w, h = rig.image_size
+                stages = " | ".join(f"{m.get(s, 0.0):.3f}" for s in STAGES)
+                print(f"| {w}x{h} | {method} | {stages} | {m['frame']:.3f} | {1 / m['frame']:.2f} | "
+                      f"{rec['peak_mb'] / 1024:.2f} |", flush=True)
+                if method == DEFAULT_METHOD:
+                    fps[name] = 1 / m["frame"]
+    print(f"default method: {DEFAULT_METHOD}; stage times in seconds, means over frames 2..{args.frames}; "
+          f"{rec['threads']} threads")
+    print(f"default_fps_full={fps.get('full', float('nan')):.2f} default_fps_half={fps.get('half', float('nan')):.2f}")
+
+
+if __name__ == "__main__":
+    main()
