@@ -22,7 +22,9 @@ test: install
 
 bench: install
 	$(BIN)/python benchmarks/msl_speed.py
+	$(BIN)/python benchmarks/msl_density.py
 	$(BIN)/python benchmarks/network_speed.py
+	$(BIN)/python benchmarks/pipeline_speed.py
 
 clean:
 	rm -rf $(VENV) demo_output .pytest_cache

@@ -278,13 +278,14 @@ def prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig = MSLCo
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def _eq1(near, lin, s, inv_a, inv_b, inv_c, f_b, z_min, z_max, bf_m, inv_z_ref, depth, d_m):
+def _eq1(near, lin, s, inv_a, inv_b, inv_c, f_b, z_min, z_max, bf_m, inv_z_ref, depth, d_m, valid, conf):
     """Full-size shift → depth (eq. 1 with the reference wall's inverse-depth plane
     ``1/Z_w = a u + b v + c`` at the reference pixel) and ``d_m`` of eq. 1.
 
     ``near``, ``lin``: the matching level's shift upsampled to full size, nearest and bilinear, in
     pixels of that level (×``s`` is full size); the bilinear value is taken within a surface (within
-    half a pixel of the nearest one), the nearest at a surface's edges and holes.
+    half a pixel of the nearest one), the nearest at a surface's edges and holes. Writes ``valid``
+    and zeroes ``conf`` where there is no depth.
     """
     H, W = near.shape
     inv_lo, inv_hi = 1.0 / z_max, 1.0 / z_min
@@ -297,6 +298,9 @@ def _eq1(near, lin, s, inv_a, inv_b, inv_c, f_b, z_min, z_max, bf_m, inv_z_ref, 
             ok = inv >= inv_lo and inv <= inv_hi  # False for NaN
             depth[y, x] = 1.0 / inv if ok else np.nan
             d_m[y, x] = bf_m * (inv_z_ref - inv) if ok else np.nan
+            valid[y, x] = ok
+            if not ok:
+                conf[y, x] = 0.0
 
 
 def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig = MSLConfig(),
@@ -348,9 +352,10 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
         near = lin = shift
     depth = np.empty((h, w), np.float32)
     d_m = np.empty((h, w), np.float32)
+    valid = np.empty((h, w), np.bool_)
     a, b, c = (float(v) for v in prep.inv_z_ref)
     _eq1(near, lin, float(s), a, b, c, float(prep.f_b), float(min_depth_m), float(config.max_depth_m),
-         rig.msl_baseline_m * rig.ir.fx, 1.0 / rig.reference_distance_m, depth, d_m)
+         rig.msl_baseline_m * rig.ir.fx, 1.0 / rig.reference_distance_m, depth, d_m, valid, conf)
     if prep.homography is not None:
         # Back to the IR grid: the rectified depth at each IR pixel's rectified position, as IR z.
         mx, my = prep.back_map[..., 0], prep.back_map[..., 1]
@@ -358,5 +363,6 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
         depth *= prep.z_factor
         conf = cv2.remap(conf, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
         d_m = depth_to_msl_disparity(depth, rig.msl_baseline_m, rig.ir.fx, rig.reference_distance_m)
-    valid = np.isfinite(depth)
+        valid = np.isfinite(depth)
+        conf[~valid] = 0
     return MSLResult(d_m, depth, valid, conf)
