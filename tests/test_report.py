@@ -97,10 +97,11 @@ def test_view_serves_a_page_the_browser_loads_then_stops(tmp_path, tiny_capture_
     proc = subprocess.Popen([sys.executable, "-m", "monobino.cli", "view", str(out), "--port", str(port),
                              "--seconds", "60"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        for _ in range(100):
+        for _ in range(300):  # a loaded 2-core machine may take many seconds to start viser
             with socket.socket() as s:
                 if s.connect_ex(("127.0.0.1", port)) == 0:
                     break
+            assert proc.poll() is None, proc.stderr.read()
             time.sleep(0.2)
         dom, _ = _open(f"http://127.0.0.1:{port}/", tmp_path / "view.png")
         assert "<div id=\"root\"" in dom or "viser" in dom.lower(), dom[:500]

@@ -2,8 +2,18 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import cv2
 import numpy as np
+
+
+@lru_cache(maxsize=8)
+def _colour_table(colormap: int) -> np.ndarray:
+    """(256, 3) float32 RGB in [0, 1] of an OpenCV colour map (building it per call costs more than
+    applying it)."""
+    bgr = cv2.applyColorMap(np.arange(256, dtype=np.uint8)[:, None], colormap)[:, 0]
+    return (bgr[:, ::-1].astype(np.float32) / 255.0).copy()
 
 
 def colorize(values: np.ndarray, vmin: float | None = None, vmax: float | None = None,
@@ -26,8 +36,7 @@ def colorize(values: np.ndarray, vmin: float | None = None, vmax: float | None =
         vmin = lo if vmin is None else vmin
         vmax = hi if vmax is None else vmax
     t = np.clip((np.nan_to_num(values, nan=vmin) - vmin) / max(vmax - vmin, 1e-9), 0, 1)
-    bgr = cv2.applyColorMap((t * 255).astype(np.uint8), colormap)
-    rgb = bgr[..., ::-1].astype(np.float32) / 255.0
+    rgb = _colour_table(colormap)[(t * 255).astype(np.uint8)]
     rgb[~finite] = 0.0
     return rgb
 

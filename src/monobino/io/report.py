@@ -41,16 +41,17 @@ window.addEventListener("load", () => {
 """
 
 
-def png_uri(img: np.ndarray, max_width: int = 640) -> str:
-    """A ``data:`` URI of a float image in [0, 1] ((H, W) or (H, W, 3) RGB) as 8-bit PNG, reduced to
-    at most ``max_width`` pixels wide (a page shows it at that size; the files keep full size)."""
+def image_uri(img: np.ndarray, max_width: int = 640) -> str:
+    """A ``data:`` URI of a float image in [0, 1] ((H, W) or (H, W, 3) RGB) for a page: reduced to at
+    most ``max_width`` pixels wide (a page shows it at that size; the files keep full size) and
+    JPEG-encoded (quality 92: a third of PNG's encoding time and size, for pictures to look at)."""
     q = np.clip(np.rint(np.nan_to_num(img) * 255), 0, 255).astype(np.uint8)
     if q.shape[1] > max_width:
         q = cv2.resize(q, (max_width, round(q.shape[0] * max_width / q.shape[1])), interpolation=cv2.INTER_AREA)
-    ok, buf = cv2.imencode(".png", q[..., ::-1] if q.ndim == 3 else q, PNG_COMPRESSION)
+    ok, buf = cv2.imencode(".jpg", q[..., ::-1] if q.ndim == 3 else q, [cv2.IMWRITE_JPEG_QUALITY, 92])
     if not ok:
-        raise OSError("PNG encoding failed")
-    return "data:image/png;base64," + base64.b64encode(buf.tobytes()).decode()
+        raise OSError("JPEG encoding failed")
+    return "data:image/jpeg;base64," + base64.b64encode(buf.tobytes()).decode()
 
 
 def _figure_uri(fig) -> str:
@@ -71,13 +72,38 @@ def _pyplot():
     return plt
 
 
-def colour_bar_uri(vmin: float, vmax: float, label: str) -> str:
-    """A horizontal turbo colour bar from ``vmin`` to ``vmax`` (the previews' colour map) as a data URI."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(4.2, 0.45))
-    fig.colorbar(plt.cm.ScalarMappable(norm=plt.Normalize(vmin, vmax), cmap="turbo"), cax=ax, orientation="horizontal",
-                 label=label)
-    return _figure_uri(fig)
+def nice_ticks(vmin: float, vmax: float, most: int = 6) -> np.ndarray:
+    """Round tick values (1, 2 or 5 × 10^k apart) inside ``[vmin, vmax]``, at most ``most`` of them."""
+    span = max(vmax - vmin, 1e-9)
+    for step in (m * 10.0 ** e for e in range(math.floor(math.log10(span / most)), 20) for m in (1, 2, 5)):
+        ticks = np.arange(math.ceil(vmin / step) * step, vmax + 1e-9 * span, step)
+        if len(ticks) <= most:
+            return ticks
+    return np.array([vmin, vmax])
+
+
+def colour_bar_uri(vmin: float, vmax: float, label: str, width: int = 420) -> str:
+    """A horizontal turbo colour bar from ``vmin`` to ``vmax`` (the previews' own colour map, so the
+    colours match exactly) with round ticks and a label, as a data URI."""
+    pad, bar_h, h = 16, 14, 52
+    img = np.full((h, width + 2 * pad, 3), 255, np.uint8)
+    ramp = np.linspace(0, 255, width).astype(np.uint8)[None, :].repeat(bar_h, 0)
+    img[2:2 + bar_h, pad:pad + width] = cv2.applyColorMap(ramp, cv2.COLORMAP_TURBO)
+    font, scale = cv2.FONT_HERSHEY_SIMPLEX, 0.38
+    ticks = nice_ticks(vmin, vmax)
+    digits = max(0, -math.floor(math.log10(ticks[1] - ticks[0]))) if len(ticks) > 1 else 2
+    for t in ticks:
+        x = pad + int(round((t - vmin) / max(vmax - vmin, 1e-9) * (width - 1)))
+        cv2.line(img, (x, 2 + bar_h), (x, 5 + bar_h), (0, 0, 0), 1)
+        text = f"{t:.{digits}f}"
+        (tw, _), _ = cv2.getTextSize(text, font, scale, 1)
+        cv2.putText(img, text, (x - tw // 2, 17 + bar_h), font, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    (lw, _), _ = cv2.getTextSize(label, font, scale, 1)
+    cv2.putText(img, label, ((width + 2 * pad - lw) // 2, h - 4), font, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    ok, buf = cv2.imencode(".png", img, PNG_COMPRESSION)
+    if not ok:
+        raise OSError("PNG encoding failed")
+    return "data:image/png;base64," + base64.b64encode(buf.tobytes()).decode()
 
 
 def _page(title: str, body: str) -> str:
@@ -121,7 +147,7 @@ def write_run_report(path: Path, title: str, panels: list[tuple[str, np.ndarray,
         facts: (name, value) rows: method, rig summary, timings.
         metrics: against ground truth, :class:`~monobino.evaluation.metrics.DisparityMetrics` as a dict.
     """
-    body = "<div class='grid'>" + "".join(_figure(png_uri(img), cap, bar) for cap, img, bar in panels) + "</div>"
+    body = "<div class='grid'>" + "".join(_figure(image_uri(img), cap, bar) for cap, img, bar in panels) + "</div>"
     body += "<h2>Run</h2>" + _table(["", ""], [[html.escape(k), html.escape(v)] for k, v in facts], "facts")
     if metrics is not None:
         body += "<h2>Against the ground truth</h2>" + _table(
