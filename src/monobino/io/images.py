@@ -86,7 +86,8 @@ def write_image(path: str | Path, img: np.ndarray, bits: int = 8) -> None:
     """Write a float image in [0, 1] ((H, W) or (H, W, 3) RGB) as an 8- or 16-bit PNG, atomically."""
     path = Path(path)
     scale, dtype = (255.0, np.uint8) if bits == 8 else (65535.0, np.uint16)
-    q = np.clip(np.rint(np.nan_to_num(img) * scale), 0, scale).astype(dtype)
+    # NaN → 0 and ±inf → 0 / full scale through the clip (cv2-free, and faster than nan_to_num).
+    q = np.clip(np.rint(np.where(np.isnan(img), 0, img) * scale), 0, scale).astype(dtype)
     if q.ndim == 3:
         q = q[..., ::-1]
     atomic_write_bytes(path, _encode_png(q, path))

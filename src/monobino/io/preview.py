@@ -35,7 +35,7 @@ def colorize(values: np.ndarray, vmin: float | None = None, vmax: float | None =
             lo, hi = 0.0, 1.0
         vmin = lo if vmin is None else vmin
         vmax = hi if vmax is None else vmax
-    t = np.clip((np.nan_to_num(values, nan=vmin) - vmin) / max(vmax - vmin, 1e-9), 0, 1)
+    t = np.clip((np.where(finite, values, vmin) - vmin) / max(vmax - vmin, 1e-9), 0, 1)
     rgb = _colour_table(colormap)[(t * 255).astype(np.uint8)]
     rgb[~finite] = 0.0
     return rgb

@@ -45,7 +45,7 @@ def image_uri(img: np.ndarray, max_width: int = 640) -> str:
     """A ``data:`` URI of a float image in [0, 1] ((H, W) or (H, W, 3) RGB) for a page: reduced to at
     most ``max_width`` pixels wide (a page shows it at that size; the files keep full size) and
     JPEG-encoded (quality 92: a third of PNG's encoding time and size, for pictures to look at)."""
-    q = np.clip(np.rint(np.nan_to_num(img) * 255), 0, 255).astype(np.uint8)
+    q = np.clip(np.rint(np.where(np.isnan(img), 0, img) * 255), 0, 255).astype(np.uint8)
     if q.shape[1] > max_width:
         q = cv2.resize(q, (max_width, round(q.shape[0] * max_width / q.shape[1])), interpolation=cv2.INTER_AREA)
     ok, buf = cv2.imencode(".jpg", q[..., ::-1] if q.ndim == 3 else q, [cv2.IMWRITE_JPEG_QUALITY, 92])
