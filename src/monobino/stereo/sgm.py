@@ -7,8 +7,8 @@ to the neighbours through the smoothness terms: hints at 10% of the pixels steer
 
 Memory is one (H, W, D) int16 volume, the sum of the paths (0.5 GB at 1280×960 with 208
 disparities): the matching costs are integers (``C`` × :data:`COST_SCALE`), computed on the fly row
-by row in each of three sweeps (the two horizontal paths, rows in parallel; the three paths from
-above; the three from below), never stored as a volume.
+by row in each of two sweeps (down: the three paths from above and the two along the row; up: the
+three from below), never stored as a volume.
 """
 
 from __future__ import annotations
@@ -173,48 +173,6 @@ def _advance_px(cl, cr, y, dy, x, nd, half, br, tmp, vsum_px):
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def _horizontal(cl, cr, grey, hints, nd, half, br, mult, lam, sigma, p1, p2, edge_scale, nstrips, acc):
-    """Left-to-right and right-to-left paths, rows in parallel strips: acc = their sum."""
-    h, w = grey.shape
-    rows_per = (h + nstrips - 1) // nstrips
-    for s in nb.prange(nstrips):
-        y0 = s * rows_per
-        y1 = min(h, y0 + rows_per)
-        if y0 >= y1:
-            continue
-        tmp = np.empty(nd, np.int16)
-        vsum = np.empty((w, nd), np.int16)
-        cost = np.empty((w, nd), np.int16)
-        fwd = np.empty((w, nd), np.int16)
-        pp = np.empty((2, nd), np.int16)
-        for y in range(y0, y1):
-            for x in range(w):
-                if y == y0:
-                    _row_sums(cl, cr, y, x, nd, half, br, tmp, vsum[x])
-                else:
-                    _advance_px(cl, cr, y - 1, 1, x, nd, half, br, tmp, vsum[x])
-            for x in range(w):
-                _cost_px(vsum, y, x, hints, lam, sigma, mult, br, cost[x])
-            # Ping-pong path buffers by index (not by swapping names: parallel loops must not rebind arrays).
-            pp[0] = cost[0]
-            fwd[0] = cost[0]
-            j = 0
-            for x in range(1, w):
-                _step(cost[x], pp[j], pp[1 - j], p1, _p2(grey, y, x, y, x - 1, p1, p2, edge_scale))
-                fwd[x] = pp[1 - j]
-                j = 1 - j
-            pp[0] = cost[w - 1]
-            j = 0
-            for d in range(nd):
-                acc[y, w - 1, d] = fwd[w - 1, d] + pp[0, d]
-            for x in range(w - 2, -1, -1):
-                _step(cost[x], pp[j], pp[1 - j], p1, _p2(grey, y, x, y, x + 1, p1, p2, edge_scale))
-                for d in range(nd):
-                    acc[y, x, d] = fwd[x, d] + pp[1 - j, d]
-                j = 1 - j
-
-
-@nb.njit(parallel=True, cache=True, boundscheck=False)
 def _column_sums(cl, cr, y, dy, first, nd, half, br, tmp, vsum):
     """Block-row column sums of row y, all pixels in parallel: from scratch (``first``) or
     advanced from row y - dy."""
@@ -242,15 +200,39 @@ def _vertical_row(vsum, y, dy, first, grey, hints, lam, sigma, mult, br, p1, p2,
             acc[y, x, d] += cur[0, x, d] + cur[1, x, d] + cur[2, x, d]
 
 
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _horizontal_row(cost, grey, y, p1, p2, edge_scale, hbuf, acc):
+    """Row y of the left-to-right and right-to-left paths, the two directions in parallel:
+    acc[y] += their sum."""
+    w, nd = cost.shape
+    for k in nb.prange(2):
+        pp = np.empty((2, nd), np.int16)  # ping-pong by index: parallel loops must not rebind arrays
+        x0, step = (0, 1) if k == 0 else (w - 1, -1)
+        pp[0] = cost[x0]
+        hbuf[k, x0] = cost[x0]
+        j = 0
+        x = x0 + step
+        while 0 <= x < w:
+            _step(cost[x], pp[j], pp[1 - j], p1, _p2(grey, y, x, y, x - step, p1, p2, edge_scale))
+            hbuf[k, x] = pp[1 - j]
+            j = 1 - j
+            x += step
+    for x in nb.prange(w):
+        for d in range(nd):
+            acc[y, x, d] += hbuf[0, x, d] + hbuf[1, x, d]
+
+
 @nb.njit(cache=True)
-def _vertical(cl, cr, grey, hints, nd, half, br, mult, lam, sigma, p1, p2, edge_scale, dy, acc):
-    """The three paths that come from the previous row in direction ``dy`` (two diagonals and the
-    vertical), row after row: acc += their sum."""
+def _sweep(cl, cr, grey, hints, nd, half, br, mult, lam, sigma, p1, p2, edge_scale, dy, horizontal, acc):
+    """Row after row in direction ``dy``: the matching costs of the row (computed on the fly), the
+    three paths that come from the previous row (two diagonals and the vertical) and, with
+    ``horizontal``, the two along the row: acc += their sum (acc starts at 0)."""
     h, w = grey.shape
     vsum = np.empty((w, nd), np.int16)
     cost = np.empty((w, nd), np.int16)
     tmp = np.empty((w, nd), np.int16)
     bufs = np.empty((2, 3, w, nd), np.int16)
+    hbuf = np.empty((2, w, nd), np.int16)
     y0 = 0 if dy == 1 else h - 1
     i = 0
     y = y0
@@ -258,6 +240,8 @@ def _vertical(cl, cr, grey, hints, nd, half, br, mult, lam, sigma, p1, p2, edge_
         _column_sums(cl, cr, y, dy, y == y0, nd, half, br, tmp, vsum)
         _vertical_row(vsum, y, dy, y == y0, grey, hints, lam, sigma, mult, br, p1, p2, edge_scale, cost,
                       bufs[i], bufs[1 - i], acc)
+        if horizontal:
+            _horizontal_row(cost, grey, y, p1, p2, edge_scale, hbuf, acc)
         i = 1 - i
         y += dy
 
@@ -368,9 +352,9 @@ def guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: i
     p1, p2 = np.int16(round(config.p1 * COST_SCALE)), np.int16(round(config.p2 * COST_SCALE))
     edge = np.float32(config.edge_scale)
     # One (H, W, D) int16 volume: the sum of the 8 paths' costs. Matching costs are computed on the
-    # fly, row by row, in each of the three sweeps.
+    # fly, row by row, in each of the two sweeps.
     with _path_sum_buffer((left.shape[0], left.shape[1], nd)) as acc:
-        _horizontal(cl, cr, left, hints, nd, half, br, mult, lam, sigma, p1, p2, edge, nb.get_num_threads() * 2, acc)
-        for dy in (1, -1):
-            _vertical(cl, cr, left, hints, nd, half, br, mult, lam, sigma, p1, p2, edge, dy, acc)
+        acc[:] = 0
+        _sweep(cl, cr, left, hints, nd, half, br, mult, lam, sigma, p1, p2, edge, 1, True, acc)
+        _sweep(cl, cr, left, hints, nd, half, br, mult, lam, sigma, p1, p2, edge, -1, False, acc)
         return _select(acc, np.float32(config.uniqueness), np.float32(config.lr_max_diff))
