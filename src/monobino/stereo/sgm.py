@@ -246,35 +246,37 @@ def _sweep(cl, cr, grey, hints, nd, half, br, mult, lam, sigma, p1, p2, edge_sca
         y += dy
 
 
-@nb.njit(parallel=True, cache=True)
+@nb.njit(parallel=True, cache=True, boundscheck=False)
 def _select(acc, uniqueness, lr_max_diff):
+    """Winner-take-all with a uniqueness test, a left-right check and a parabola subpixel fit.
+
+    The winners are found with vectorised minima of packed int32 keys ``(cost + 2^15) << 10 | d``
+    (the smallest cost, then the smallest d), not with branches.
+    """
     h, w, nd = acc.shape
     disp = np.full((h, w), np.nan, np.float32)
+    big = np.int32(0x7FFFFFFF)
     for y in nb.prange(h):
         # Right-view winners from the same volume: pixel q of the right image sees (q + d, d).
-        best_r = np.zeros(w, np.int32)
+        best_r = np.empty(w, np.int32)
         for q in range(w):
-            bd = 0
-            bv = 1 << 30
-            for d in range(nd):
-                x = q + d
-                if x >= w:
-                    break
-                if acc[y, x, d] < bv:
-                    bv = acc[y, x, d]
-                    bd = d
-            best_r[q] = bd
+            best_r[q] = big
+        for d in range(nd):
+            for x in range(d, w):
+                k = ((np.int32(acc[y, x, d]) + 32768) << 10) | d
+                best_r[x - d] = min(best_r[x - d], k)
         for x in range(w):
             a = acc[y, x]
-            bd = 0
-            for d in range(1, nd):
-                if a[d] < a[bd]:
-                    bd = d
-            second = 1 << 30
+            kmin = big
             for d in range(nd):
-                if abs(d - bd) > 1 and a[d] < second:
-                    second = a[d]
-            if second - a[bd] < uniqueness * abs(second):
+                kmin = min(kmin, ((np.int32(a[d]) + 32768) << 10) | d)
+            bd = kmin & 1023
+            best = (kmin >> 10) - 32768
+            second = np.int32(1 << 30)
+            for d in range(nd):
+                v = np.int32(a[d]) if abs(d - bd) > 1 else np.int32(1 << 30)
+                second = min(second, v)
+            if second - best < uniqueness * abs(second):
                 continue
             if bd > x:
                 continue
@@ -283,7 +285,7 @@ def _select(acc, uniqueness, lr_max_diff):
                 den = np.float32(a[bd - 1]) - 2 * np.float32(a[bd]) + np.float32(a[bd + 1])
                 if den > 0:
                     sub = bd + 0.5 * (np.float32(a[bd - 1]) - np.float32(a[bd + 1])) / den
-            if lr_max_diff > 0 and abs(best_r[x - bd] - bd) > lr_max_diff:
+            if lr_max_diff > 0 and abs((best_r[x - bd] & 1023) - bd) > lr_max_diff:
                 continue
             disp[y, x] = sub
     return disp
@@ -333,8 +335,8 @@ def guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: i
     if nbits > 64:
         raise ValueError(f"census_radius: at most 3 (64-bit codes), got {r}")
     left = np.ascontiguousarray(left, dtype=np.float32)
-    if num_disparities < 1:
-        raise ValueError(f"num_disparities: must be >= 1, got {num_disparities}")
+    if not 1 <= num_disparities <= 1024:
+        raise ValueError(f"num_disparities: must be in 1..1024, got {num_disparities}")
     nd = int(num_disparities)
     if hints is None:
         hints = np.full(left.shape, np.nan, np.float32)
