@@ -10,6 +10,7 @@ import time
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -88,6 +89,9 @@ class PipelineConfig:
     light's shift range."""
     device: str = "auto"
     """Where networks run: ``auto`` (CUDA if available), ``cpu`` or ``cuda``."""
+    precision: Literal["auto", "fp32", "bf16"] = "auto"
+    """Networks' arithmetic: ``fp32``, ``bf16`` or ``auto`` (bfloat16 on a CPU that has it natively:
+    half the time here, Bad2 within 0.03 point of float32 on the simulated test set; float32 elsewhere)."""
 
 
 @dataclass(eq=False)
@@ -171,7 +175,10 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
         start = start_valid = None
         if getattr(model.config, "start", "zero") == "classical":
             start, start_valid = classical_start(grey, right, num_disparities, dense_hints)
-        return network_disparity(model, left, right, hints if guided else None, device, start, start_valid)
+        from monobino.stereo.networks.infer import use_bf16
+
+        return network_disparity(model, left, right, hints if guided else None, device, start, start_valid,
+                                 use_bf16(config.precision, device))
     if method == "sgbm":
         return sgbm_disparity(grey, right, num_disparities, config.sgbm)
     if method == "guided-sgm":

@@ -21,10 +21,26 @@ def pad_to(t: torch.Tensor, divisor: int, value: float = 0.0) -> torch.Tensor:
     return F.pad(t, (0, pw, 0, ph), mode="constant", value=value) if ph or pw else t
 
 
+def cpu_has_bf16() -> bool:
+    """Whether this CPU computes bfloat16 natively (AVX512-BF16 or AMX), where it halves the time."""
+    try:
+        flags = open("/proc/cpuinfo").read()
+    except OSError:
+        return False
+    return " avx512_bf16" in flags or " amx_bf16" in flags
+
+
+def use_bf16(precision: str, device: str | torch.device) -> bool:
+    """``precision``: ``fp32``, ``bf16``, or ``auto`` (bf16 on a CPU that has it natively)."""
+    if precision not in ("auto", "fp32", "bf16"):
+        raise ValueError(f"precision: auto, fp32 or bf16, got {precision!r}")
+    return precision == "bf16" or (precision == "auto" and torch.device(device).type == "cpu" and cpu_has_bf16())
+
+
 @torch.no_grad()
 def network_disparity(model: nn.Module, left: np.ndarray, right: np.ndarray, hints: np.ndarray | None = None,
                       device: str | torch.device = "cpu", start: np.ndarray | None = None,
-                      start_valid: np.ndarray | None = None) -> np.ndarray:
+                      start_valid: np.ndarray | None = None, bf16: bool = False) -> np.ndarray:
     """Disparity of a rectified pair from a trained network.
 
     Args:
@@ -35,6 +51,7 @@ def network_disparity(model: nn.Module, left: np.ndarray, right: np.ndarray, hin
         device: where to run.
         start: (H, W) float32 disparity to start from, pixels (classical-start networks only).
         start_valid: (H, W) bool, where ``start`` was measured rather than filled.
+        bf16: run the layers in bfloat16 (autocast; the output stays float32).
 
     Returns:
         (H, W) float32 disparity ``d = x_left - x_right``, pixels, dense.
@@ -51,5 +68,6 @@ def network_disparity(model: nn.Module, left: np.ndarray, right: np.ndarray, hin
         kw["start"] = pad_to(torch.from_numpy(start.astype(np.float32))[None, None].to(device), div)
         if start_valid is not None:
             kw["start_valid"] = pad_to(torch.from_numpy(start_valid.astype(np.float32))[None, None].to(device), div)
-    out = model(lt, rt, ht, **kw)[-1]
+    with torch.autocast(torch.device(device).type, dtype=torch.bfloat16, enabled=bf16):
+        out = model(lt, rt, ht, **kw)[-1].float()
     return out[0, 0, :h, :w].clamp_min(0).cpu().numpy().astype(np.float32)
