@@ -179,6 +179,21 @@ def test_network_disparity_pads_and_crops_odd_sizes():
     np.testing.assert_allclose(d, ref.clamp_min(0).numpy(), atol=1e-5)
 
 
+def test_bfloat16_inference_agrees_with_float32(tiny_capture):
+    from monobino.io.images import rgb_to_grey
+    from monobino.pipeline import MODELS_DIR
+    from monobino.stereo.start import classical_start
+
+    model = load_model(MODELS_DIR / "raft-om-g-cs.pt").eval()
+    cap = tiny_capture
+    start, valid = classical_start(rgb_to_grey(cap.rgb), cap.ir, 48, None)
+    full = network_disparity(model, cap.rgb, cap.ir, None, "cpu", start, valid)
+    half = network_disparity(model, cap.rgb, cap.ir, None, "cpu", start, valid, bf16=True)
+    assert half.dtype == np.float32
+    diff = np.abs(half - full)
+    assert np.median(diff) < 0.1 and np.mean(diff > 1) < 0.01  # bfloat16 keeps ~3 digits
+
+
 def test_a_classical_start_is_where_the_updates_begin():
     import dataclasses
 
