@@ -269,3 +269,31 @@ def test_projector_offset_mostly_along_y_is_refused():
     img = np.zeros((base.ir.height, base.ir.width), np.float32)
     with pytest.raises(MonobinoError, match="mostly along y or z"):
         msl_depth(img, img, rig)
+
+
+def test_sparse_dots_are_matched_at_a_coarse_level_also_for_odd_sizes():
+    from dataclasses import replace
+
+    from monobino.rig import Rig, rig_from_dict, rig_to_dict
+    from monobino.structured_light import prepare_reference
+
+    base = preset("half")
+    # A quarter of the dots: 12 px apart at 640×480, as the paper's prototype at 1280×960.
+    rig = Rig(base.rgb, base.ir, base.T_ir_from_rgb, base.T_projector_from_ir, base.reference_distance_m,
+              replace(base.projector, n_dots=2750, dot_sigma_px=2.0))
+    cap = simulate_capture(rig, 1, scene=plane_scene(1.5, (0.2, 0.0, -1.0)))
+    prep = prepare_reference(cap.reference, rig)
+    assert prep.level == 1 and 10 < prep.dot_spacing_px < 14
+    even = msl_depth(cap.ir, cap.reference, rig)
+    d = rig_to_dict(rig)
+    for cam in ("rgb", "ir"):
+        d[cam]["width"], d[cam]["height"] = 639, 479
+    odd_rig = Rig(*(getattr(rig_from_dict(d), f) for f in ("rgb", "ir", "T_ir_from_rgb", "T_projector_from_ir",
+                                                            "reference_distance_m")), rig.projector)
+    odd = msl_depth(cap.ir[:479, :639].copy(), cap.reference[:479, :639].copy(), odd_rig)
+    assert even.density > 0.85 and odd.depth_m.shape == (479, 639)
+    both = even.valid[:479, :639] & odd.valid
+    assert both.mean() > 0.8
+    assert np.median(np.abs(odd.depth_m[both] / even.depth_m[:479, :639][both] - 1)) < 1e-3
+    gt = cap.gt.depth_ir_m
+    assert np.median(np.abs(even.depth_m[even.valid] / gt[even.valid] - 1)) < 0.005

@@ -223,9 +223,22 @@ def _check(config: MSLConfig, min_depth_m: float) -> None:
 
 
 def _downsample(img: np.ndarray, level: int) -> np.ndarray:
+    """1/2^level of the image by 2×2 means; a last odd row or column is left out, so that coarse
+    pixel i covers exactly full pixels 2^level i … 2^level (i + 1) - 1."""
+    s = 2**level
+    h, w = img.shape
+    img = img[: h - h % s, : w - w % s]
     for _ in range(level):
         img = cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2), interpolation=cv2.INTER_AREA)
     return img
+
+
+def _upsample(coarse: np.ndarray, s: int, shape: tuple[int, int], interpolation: int, fill: float) -> np.ndarray:
+    """The inverse of :func:`_downsample`'s grid: ×s, the left-out last rows and columns ``fill``."""
+    hc, wc = coarse.shape
+    out = np.full(shape, fill, np.float32)
+    out[: hc * s, : wc * s] = cv2.resize(coarse, (wc * s, hc * s), interpolation=interpolation)
+    return out
 
 
 def _dot_px(level: int, dot_spacing_px: float) -> int:
@@ -345,9 +358,9 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
     if max_size > 0:
         shift[remove_speckles(shift, prep.t_min, prep.n_hyp, max_size, config.speckle_range_px)] = np.nan
     if s > 1:
-        near = cv2.resize(shift, (w, h), interpolation=cv2.INTER_NEAREST)
-        lin = cv2.resize(shift, (w, h), interpolation=cv2.INTER_LINEAR)
-        conf = cv2.resize(conf, (w, h), interpolation=cv2.INTER_NEAREST)
+        near = _upsample(shift, s, (h, w), cv2.INTER_NEAREST, np.nan)
+        lin = _upsample(shift, s, (h, w), cv2.INTER_LINEAR, np.nan)
+        conf = _upsample(conf, s, (h, w), cv2.INTER_NEAREST, 0.0)
     else:
         near = lin = shift
     depth = np.empty((h, w), np.float32)
