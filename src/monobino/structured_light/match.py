@@ -207,7 +207,8 @@ def block_match(live: np.ndarray, ref_padded: np.ndarray, t_min: int, n_hyp: int
         min_fill: windows with fewer dot pixels than this fraction of the window are not matched.
         wide_keys: always use the 32-bit keys (a 16-bit path is taken when it fits: up to 64
             hypotheses with a window of up to 1023 pixels, or 128 with up to 511); all give the
-            same result.
+            same shifts, except that the 16-bit left–right check tells live pixels apart by their
+            column modulo 64 (and breaks equal costs by it): rare (a few pixels in 10^5).
 
     Returns:
         shift: (H, W) float32 subpixel shift ``t`` (reference column minus live column), NaN =

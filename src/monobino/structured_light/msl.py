@@ -236,6 +236,8 @@ def _downsample(img: np.ndarray, level: int) -> np.ndarray:
 def _upsample(coarse: np.ndarray, s: int, shape: tuple[int, int], interpolation: int, fill: float) -> np.ndarray:
     """The inverse of :func:`_downsample`'s grid: ×s, the left-out last rows and columns ``fill``."""
     hc, wc = coarse.shape
+    if (hc * s, wc * s) == shape:
+        return cv2.resize(coarse, (wc * s, hc * s), interpolation=interpolation)
     out = np.full(shape, fill, np.float32)
     out[: hc * s, : wc * s] = cv2.resize(coarse, (wc * s, hc * s), interpolation=interpolation)
     return out
