@@ -17,6 +17,7 @@ import threading
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
+import cv2
 import numba as nb
 import numpy as np
 from llvmlite import ir
@@ -49,23 +50,27 @@ class GuidedSGMConfig:
     """The aggregated cost away from the best's neighbours must exceed the best by this fraction."""
 
 
-@nb.njit(parallel=True, cache=True)
-def _census(img, r):
-    h, w = img.shape
-    out = np.zeros((h, w), np.uint64)
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _census_padded(pad, r, h, w):
+    out = np.empty((h, w), np.uint64)
     for y in nb.prange(h):
         for x in range(w):
-            c = img[y, x]
+            c = pad[y + r, x + r]
             code = np.uint64(0)
-            for dy in range(-r, r + 1):
-                yy = min(max(y + dy, 0), h - 1)
-                for dx in range(-r, r + 1):
-                    if dy == 0 and dx == 0:
+            for dy in range(2 * r + 1):
+                for dx in range(2 * r + 1):
+                    if dy == r and dx == r:
                         continue
-                    xx = min(max(x + dx, 0), w - 1)
-                    code = (code << np.uint64(1)) | np.uint64(img[yy, xx] < c)
+                    code = (code << np.uint64(1)) | np.uint64(pad[y + dy, x + dx] < c)
             out[y, x] = code
     return out
+
+
+def _census(img: np.ndarray, r: int) -> np.ndarray:
+    """(H, W) uint64 census codes of a (2r+1)² window (replicated borders): bit set where a
+    neighbour is darker than the centre, neighbours in row-major order."""
+    pad = cv2.copyMakeBorder(np.ascontiguousarray(img, dtype=np.float32), r, r, r, r, cv2.BORDER_REPLICATE)
+    return _census_padded(pad, r, img.shape[0], img.shape[1])
 
 
 @intrinsic
