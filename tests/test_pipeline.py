@@ -69,3 +69,23 @@ def test_a_stream_gives_what_run_gives_frame_after_frame(tiny_capture):
     assert set(stream.timings) == {"structured light", "reprojection and hints", "rectify", "matcher", "back to the RGB image"}
     with pytest.raises(MonobinoError, match="rgb: size"):
         stream.process(cap.rgb[:-2], cap.ir)
+
+
+def test_importing_monobino_puts_numpy_blas_on_one_thread():
+    """Its idle threads spin after each product and slow the numba stages that follow by half."""
+    import subprocess
+    import sys
+
+    code = ("import ctypes, numpy, monobino\n"
+            "libs = [p.split()[-1] for p in open('/proc/self/maps') if 'openblas' in p.lower() and '.so' in p]\n"
+            "lib = ctypes.CDLL(libs[0])\n"
+            "get = next(getattr(lib, n) for n in ('scipy_openblas_get_num_threads64_', 'openblas_get_num_threads64_',\n"
+            "            'openblas_get_num_threads') if hasattr(lib, n))\n"
+            "print(get())\n")
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the OpenBLAS library is found through /proc/self/maps")
+    env = {k: v for k, v in __import__("os").environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    if out.returncode != 0 and ("StopIteration" in out.stderr or "IndexError" in out.stderr):
+        pytest.skip("numpy is not linked against OpenBLAS here")
+    assert out.stdout.strip() == "1", out.stderr

@@ -3,7 +3,10 @@
 Each library keeps its own pool. Every pool gets the same size (the CPUs this process may use, or
 ``MONOBINO_THREADS``), and OpenMP threads (torch's) sleep instead of spinning once a parallel region
 ends (``OMP_WAIT_POLICY=PASSIVE``, unless set already), so that a stage of one library does not run
-beside another's idling threads that still burn the cores.
+beside another's idling threads that still burn the cores. numpy's OpenBLAS pool is set to one
+thread when ``monobino`` is imported (``OPENBLAS_NUM_THREADS`` if numpy is not loaded yet, else
+through OpenBLAS's own setter): its threads spin for ~0.1 s after each product, even a (N, 3) × (3, 3)
+one, and made the guided SGM that follows the reprojection 45% slower (640×480: 0.24 → 0.165 s).
 """
 
 from __future__ import annotations
@@ -22,6 +25,37 @@ def available_cpus() -> int:
         return os.cpu_count() or 1
 
 
+_BLAS_SETTERS = ("scipy_openblas_set_num_threads64_", "openblas_set_num_threads64_", "openblas_set_num_threads")
+
+
+def limit_blas_threads(n: int = 1) -> bool:
+    """Set the thread count of the OpenBLAS that numpy has loaded (Linux; the library is found in the
+    process's memory map). Returns whether one was found and set."""
+    if "numpy" not in sys.modules:
+        return False
+    try:
+        with open("/proc/self/maps") as f:
+            paths = {line.split()[-1] for line in f if len(line.split()) >= 6}
+        libs = {p for p in paths if "openblas" in os.path.basename(p).lower() and ".so" in p}
+    except OSError:
+        return False
+    import ctypes
+
+    done = False
+    for path in libs:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in _BLAS_SETTERS:
+            fn = getattr(lib, name, None)
+            if fn is not None:
+                fn(ctypes.c_int(n))
+                done = True
+                break
+    return done
+
+
 def configure_threads(n: int | None = None) -> int:
     """Size every pool to ``n`` threads (default: ``MONOBINO_THREADS`` or :func:`available_cpus`).
 
@@ -36,6 +70,7 @@ def configure_threads(n: int | None = None) -> int:
             raise MonobinoError(f"MONOBINO_THREADS: a positive integer, got {env!r}")
         n = int(env) if env else available_cpus()
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    limit_blas_threads(1)
     import cv2
     import numba
 
