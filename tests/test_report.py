@@ -19,12 +19,17 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
 
 
-def _open(url: str, screenshot) -> tuple[str, str]:
-    """The DOM after the page settled, and the browser's log; a screenshot is written too."""
-    common = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=5000",
+def _open(url: str, screenshot=None, live: bool = False) -> tuple[str, str]:
+    """The DOM after the page settled, and the browser's log; a screenshot too when asked.
+
+    ``live``: a page that keeps a connection open (the viewer's websocket) never lets virtual time
+    settle, so it is read after a fixed wall-clock time instead."""
+    wait = "--timeout=15000" if live else "--virtual-time-budget=5000"
+    common = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", wait,
               "--enable-logging=stderr", "--v=0", "--window-size=1400,1600"]
     dom = subprocess.run(common + ["--dump-dom", url], capture_output=True, text=True, timeout=120)
-    subprocess.run(common + [f"--screenshot={screenshot}", url], capture_output=True, timeout=120)
+    if screenshot is not None:
+        subprocess.run(common + [f"--screenshot={screenshot}", url], capture_output=True, timeout=120)
     return dom.stdout, dom.stderr
 
 
@@ -103,7 +108,7 @@ def test_view_serves_a_page_the_browser_loads_then_stops(tmp_path, tiny_capture_
                     break
             assert proc.poll() is None, proc.stderr.read()
             time.sleep(0.2)
-        dom, _ = _open(f"http://127.0.0.1:{port}/", tmp_path / "view.png")
+        dom, _ = _open(f"http://127.0.0.1:{port}/", live=True)
         assert "<div id=\"root\"" in dom or "viser" in dom.lower(), dom[:500]
     finally:
         proc.terminate()
