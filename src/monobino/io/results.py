@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ from monobino.io.pointcloud import depth_to_points, write_ply
 from monobino.io.preview import colorize, error_map
 from monobino.io.report import colour_bar_uri, write_run_report
 from monobino.rig import save_rig
+from monobino.threads import available_cpus
 
 
 def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m: np.ndarray,
@@ -34,21 +36,21 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
     lo, hi = (np.percentile(finite, [1, 99]) if finite.size else (0.0, 1.0))
     if gt is not None and np.isfinite(gt).any():
         lo, hi = np.nanpercentile(gt, [1, 99])
-    with atomic_output_dir(out_dir) as stage:
-        write_pfm(stage / "disparity.pfm", disparity)
-        write_depth_png(stage / "depth.png", depth_m)
-        write_depth_png(stage / "msl_depth.png", msl_depth_m)
+    # The files are independent: PNG encoding releases the GIL, so they are written by a few threads.
+    with atomic_output_dir(out_dir) as stage, ThreadPoolExecutor(available_cpus()) as pool:
+        jobs = [pool.submit(write_pfm, stage / "disparity.pfm", disparity),
+                pool.submit(write_depth_png, stage / "depth.png", depth_m),
+                pool.submit(write_depth_png, stage / "msl_depth.png", msl_depth_m)]
         if msl_confidence is not None:
-            write_image(stage / "msl_confidence.png", msl_confidence)
-        previews = {"disparity": colorize(disparity, lo, hi)}
+            jobs.append(pool.submit(write_image, stage / "msl_confidence.png", msl_confidence))
         # Depth colours span the disparity preview's range through eq. 2, so outliers do not squash them.
         bf = capture.rig.stereo_baseline_m * capture.rig.rgb.fx
         zlo, zhi = (bf / hi, bf / lo) if 0 < lo < hi else (0.3, 5.0)
-        previews |= {"depth": colorize(depth_m, zlo, zhi), "msl_depth": colorize(msl_depth_m, zlo, zhi)}
-        for name, img in previews.items():
-            write_image(stage / f"{name}_preview.png", img)
+        previews = {"disparity": colorize(disparity, lo, hi), "depth": colorize(depth_m, zlo, zhi),
+                    "msl_depth": colorize(msl_depth_m, zlo, zhi)}
+        jobs += [pool.submit(write_image, stage / f"{name}_preview.png", img) for name, img in previews.items()]
         points, valid = depth_to_points(depth_m, capture.rig.rgb)
-        write_ply(stage / "cloud.ply", points, capture.rgb[valid])
+        jobs.append(pool.submit(write_ply, stage / "cloud.ply", points, capture.rgb[valid]))
         save_rig(capture.rig, stage / "rig.yaml")
         panels = [("RGB (left, reference view)", capture.rgb, None),
                   (f"IR, projector {'on' if projector == 'on' else 'off'}", capture.ir if projector == "on" else capture.ir_off, None)]
@@ -61,7 +63,7 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
         metrics = None
         if gt is not None:
             err = error_map(disparity, gt)
-            write_image(stage / "error.png", err)
+            jobs.append(pool.submit(write_image, stage / "error.png", err))
             panels.append(("error: green 0 → red ≥ 4 px, magenta = no prediction", err, None))
             metrics = disparity_metrics(disparity, gt).as_dict()
         w, h = capture.rig.image_size
@@ -72,3 +74,5 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
         facts += [(f"time: {k}", f"{v:.3f} s") for k, v in (timings or {}).items()]
         write_run_report(stage / "report.html", f"monobino run: {capture.name or 'capture'}", panels, facts, metrics)
         (stage / "method.txt").write_text(method + "\n")
+        for job in jobs:
+            job.result()  # a failed write raises here, inside the staging folder: nothing is replaced
