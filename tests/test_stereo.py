@@ -137,3 +137,9 @@ def test_guided_sgm_equals_a_numpy_reference_and_gsm_changes_only_what_hints_rea
     hints = np.full(left.shape, 8.0, np.float32)
     pulled = guided_sgm_disparity(left, right, 12, hints, cfg)
     assert np.nanmedian(np.abs(pulled[:, 12:] - 8)) < 0.5
+    from dataclasses import replace
+
+    from monobino.errors import MonobinoError
+
+    with pytest.raises(MonobinoError, match="fit int16"):  # penalties whose 8-path sums would overflow
+        guided_sgm_disparity(left, right, 12, None, replace(cfg, p2=20.0))

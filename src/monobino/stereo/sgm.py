@@ -24,7 +24,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from monobino.errors import check_image, check_same_size
+from monobino.errors import MonobinoError, check_image, check_same_size
 from monobino.stereo.gsm import GSMConfig
 
 
@@ -338,7 +338,7 @@ def guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: i
     r = config.census_radius
     nbits = (2 * r + 1) ** 2 - 1
     if nbits > 64:
-        raise ValueError(f"census_radius: at most 3 (64-bit codes), got {r}")
+        raise MonobinoError(f"sgm.census_radius: at most 3 (64-bit codes), got {r}")
     left = np.ascontiguousarray(left, dtype=np.float32)
     if not 1 <= num_disparities <= 1024:
         raise ValueError(f"num_disparities: must be in 1..1024, got {num_disparities}")
@@ -354,8 +354,9 @@ def guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: i
     lam, sigma = np.float32(config.gsm.lam), np.float32(config.gsm.sigma)
     if not 0 <= config.p1 <= config.p2 or config.gsm.lam < 1 or \
             8 * max(COST_SCALE * (1 + config.p2), (config.gsm.lam - 1) * COST_SCALE) > 32767:
-        raise ValueError(f"sgm.p2, sgm.gsm.lam: the 8-path sums must fit int16 (0 <= p1 <= p2 <= 12.6, 1 <= lam <= 14.6), "
-                         f"got {config.p2}, {config.gsm.lam}")
+        raise MonobinoError(f"sgm.p1, sgm.p2, sgm.gsm.lam: the 8-path sums must fit int16 (0 <= p1 <= p2 <= 12.6, "
+                            f"1 <= lam <= 14.6), got {config.p1}, "
+                            f"{config.p2}, {config.gsm.lam}")
     p1, p2 = np.int16(round(config.p1 * COST_SCALE)), np.int16(round(config.p2 * COST_SCALE))
     edge = np.float32(config.edge_scale)
     # One (H, W, D) int16 volume: the sum of the 8 paths' costs. Matching costs are computed on the
