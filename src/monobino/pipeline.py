@@ -24,7 +24,6 @@ from monobino.stereo import GuidedSGMConfig, SGBMConfig, guided_sgm_disparity, s
 from monobino.stereo.fill import FILL_SUFFIX, fill_holes
 from monobino.stereo.start import classical_start
 from monobino.structured_light import MSLConfig, MSLResult, msl_depth, prepare_reference
-from monobino.structured_light.msl import PreparedReference
 
 MODELS_DIR = Path(__file__).parent / "models"
 """The bundled trained networks, ``NAME.pt`` (see ``MODEL_CARD.md`` there)."""
@@ -124,8 +123,7 @@ def rig_disparity_range(rect: Rectification, min_depth_m: float = MIN_DEPTH_M) -
 
 
 def msl_hints(ir: np.ndarray, capture: Capture, rect: Rectification, config: MSLConfig = MSLConfig(),
-              msl: MSLResult | None = None, min_depth_m: float = MIN_DEPTH_M,
-              prepared: PreparedReference | None = None) -> tuple[np.ndarray, np.ndarray, MSLResult]:
+              msl: MSLResult | None = None, min_depth_m: float = MIN_DEPTH_M) -> tuple[np.ndarray, np.ndarray, MSLResult]:
     """Structured light on ``ir``, moved into the rectified RGB view: ``Z'_m`` and the dense hint
     disparity ``d'_m`` (before sparsification).
 
@@ -136,14 +134,13 @@ def msl_hints(ir: np.ndarray, capture: Capture, rect: Rectification, config: MSL
         config: structured-light settings.
         msl: a result already computed for ``ir``.
         min_depth_m: nearest depth searched, metres.
-        prepared: the reference prepared once (:func:`monobino.structured_light.prepare_reference`).
 
     Returns:
         ``z_rect`` (H, W) float32 metres and ``disparity`` (H, W) float32 pixels in the rectified
         left view (NaN = none), and the raw IR-frame result.
     """
     if msl is None:
-        msl = msl_depth(ir, capture.reference, capture.rig, config, min_depth_m, prepared)
+        msl = msl_depth(ir, capture.reference, capture.rig, config, min_depth_m)
     z_rect = ir_depth_to_rgb(msl.depth_m, capture.rig, K_rect=rect.K, R_rect_from_rgb=rect.R_rect_from_rgb)
     return z_rect, depth_to_disparity(z_rect, rect.baseline_m, rect.focal_px), msl
 

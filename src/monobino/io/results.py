@@ -25,8 +25,8 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
 
     Files: ``disparity.pfm`` (float32, NaN = none), ``depth.png`` and ``msl_depth.png`` (uint16 mm,
     0 = none), ``msl_confidence.png`` when given (8-bit, the structured light's uniqueness margin
-    × 255 where ``msl_depth.png`` has a depth, 0 elsewhere), ``disparity_preview.png``, ``depth_preview.png``, ``msl_depth_preview.png``,
-    ``cloud.ply`` (RGB-coloured points, metres), ``rig.yaml`` (the device, for ``monobino view``),
+    × 255 where ``msl_depth.png`` has a depth, 0 elsewhere), ``disparity_preview.png``,
+    ``depth_preview.png``, ``msl_depth_preview.png``, ``cloud.ply`` (RGB-coloured points, metres), ``rig.yaml`` (the device, for ``monobino view``),
     ``error.png`` when the capture has ground truth, and ``report.html``: every picture side by side
     with colour bars in metres, the method, the rig, the timings (seconds) and, with ground truth,
     the metrics.

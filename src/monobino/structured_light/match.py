@@ -1,8 +1,7 @@
 """Row block matching of binary images by Hamming distance (SAD of 0/1 pixels), one pass, subpixel.
 
-The cost of a window is kept as running column sums
-(one row in, one row out) and running window sums along the row (one column in, one column out),
-the structure of OpenCV's StereoBM. Each cost is packed with its hypothesis index into one small
+The cost of a window is kept as running column sums (one row in, one row out) and running window
+sums along the row (one column in, one column out), the structure of OpenCV's StereoBM. Each cost is packed with its hypothesis index into one small
 integer, ``(cost << bits) | k``, so a single vectorised minimum finds both the best cost and its
 hypothesis; the same pass keeps, for every reference column, the live pixel that matches it best,
 which is the left–right (reference → live) check.

@@ -166,7 +166,7 @@ def shift_range(rig: Rig, config: MSLConfig, min_depth_m: float = MIN_DEPTH_M, l
     """Integer shifts ``t = u_ref - u_live`` (rectified pixels at 1/2^level of full size) that cover
     ``[min_depth_m, config.max_depth_m]`` everywhere in the image, with one more at each end for
     the subpixel fit → (t_min, n_hyp)."""
-    R, inv, f_b = _geometry(rig)
+    _, inv, f_b = _geometry(rig)
     return _shift_range(rig, inv, f_b, config, min_depth_m, level)
 
 
@@ -243,10 +243,11 @@ def _upsample(coarse: np.ndarray, s: int, shape: tuple[int, int], interpolation:
     return out
 
 
-def _dot_px(level: int, dot_spacing_px: float) -> int:
-    # The top-hat's square: 3 px where dots are a few pixels apart, 5 px where they are far apart
-    # (larger dots at full size).
-    return 3 if dot_spacing_px / 2**level < 10 else 5
+def _detect(img: np.ndarray, config: MSLConfig, dot_spacing_px: float, level: int) -> np.ndarray:
+    """Dots of an image at the matching level, the same way for the reference and the live image."""
+    spacing = dot_spacing_px / 2**level
+    # The top-hat's square: 3 px where dots are a few pixels apart, 5 px where they are far apart.
+    return detect_dots(img, 3 if spacing < 10 else 5, config.k_noise, config.rel_peak, config.smooth * spacing)
 
 
 def prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig = MSLConfig(),
@@ -279,10 +280,7 @@ def prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig = MSLCo
         level += 1
     win = config.window or 2 * int(round((np.sqrt(config.dots_per_window) * spacing / 2**level - 1) / 2)) + 1
     win = max(win, 5)
-    s = 2**level
-    ref_l = _downsample(ref, level)
-    ref_b = detect_dots(ref_l, _dot_px(level, spacing), config.k_noise, config.rel_peak,
-                        config.smooth * spacing / s)
+    ref_b = _detect(_downsample(ref, level), config, spacing, level)
     ct_min, cn = _shift_range(rig, inv, f_b, config, min_depth_m, level)
     padded = pad_reference(ref_b, ct_min, cn, win // 2)
     prep = PreparedReference(level, win // 2, ct_min, cn, padded, float(spacing), H, back, z_factor, inv, f_b)
@@ -350,8 +348,7 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
     h, w = live.shape
     s = 2**prep.level
     live_l = _downsample(live, prep.level)
-    live_b = detect_dots(live_l, _dot_px(prep.level, prep.dot_spacing_px), config.k_noise, config.rel_peak,
-                         config.smooth * prep.dot_spacing_px / s)
+    live_b = _detect(live_l, config, prep.dot_spacing_px, prep.level)
     r = prep.radius
     shift, conf = block_match(live_b, prep.padded, prep.t_min, prep.n_hyp, r, config.max_cost, config.uniqueness,
                               config.lr_tolerance, config.min_fill)
