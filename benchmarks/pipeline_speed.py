@@ -70,8 +70,9 @@ def main() -> None:
     methods = args.methods or [DEFAULT_METHOD, "guided-sgm", "sgbm+fill", "msl"] + list(NETWORK_METHODS[:1])
     fps = {}
     with tempfile.TemporaryDirectory() as tmp:
-        print("| preset | method | " + " | ".join(STAGES) + " | s / frame | fps | peak GB |")
-        print("|---|---|" + "---|" * (len(STAGES) + 3))
+        print("| preset | method | " + " | ".join(STAGES) + " | processing s / frame | fps | with files s / frame | fps "
+              "| peak GB |")
+        print("|---|---|" + "---|" * (len(STAGES) + 5))
         for name in args.presets:
             rig = preset(name)
             folder = Path(tmp) / name
@@ -86,13 +87,17 @@ def main() -> None:
                 m = rec["mean"]
                 w, h = rig.image_size
                 stages = " | ".join(f"{m.get(s, 0.0):.3f}" for s in STAGES)
-                print(f"| {w}x{h} | {method} | {stages} | {m['frame']:.3f} | {1 / m['frame']:.2f} | "
-                      f"{rec['peak_mb'] / 1024:.2f} |", flush=True)
+                print(f"| {w}x{h} | {method} | {stages} | {m['process']:.3f} | {1 / m['process']:.2f} | "
+                      f"{m['frame']:.3f} | {1 / m['frame']:.2f} | {rec['peak_mb'] / 1024:.2f} |", flush=True)
                 if method == DEFAULT_METHOD:
-                    fps[name] = 1 / m["frame"]
+                    fps[name] = (1 / m["process"], 1 / m["frame"])
     print(f"default method: {DEFAULT_METHOD}; stage times in seconds, means over frames 2..{args.frames}; "
           f"{rec['threads']} threads")
-    print(f"default_fps_full={fps.get('full', float('nan')):.2f} default_fps_half={fps.get('half', float('nan')):.2f}")
+    print("processing: DepthStream.process, a camera loop's frame (images in memory, depth out); with files: "
+          "the capture read from disk and the whole result folder written, as `monobino run DIR` does")
+    nan = (float("nan"), float("nan"))
+    print(f"default_fps_full={fps.get('full', nan)[0]:.2f} default_fps_half={fps.get('half', nan)[0]:.2f} "
+          f"with_files_fps_full={fps.get('full', nan)[1]:.2f} with_files_fps_half={fps.get('half', nan)[1]:.2f}")
 
 
 if __name__ == "__main__":

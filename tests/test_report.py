@@ -85,6 +85,12 @@ def test_run_over_a_folder_skips_a_bad_capture_and_writes_an_index(tmp_path, tin
     index = (tmp_path / "out" / "index.html").read_text()
     assert "a/report.html" in index and "c/report.html" in index and "b/report.html" not in index
     assert "skipping" in capsys.readouterr().err
+    # Only the measurements, the same as in the full folder.
+    assert main(["run", str(root), "--out", str(tmp_path / "depth"), "--method", "msl", "--outputs", "depth"]) == 0
+    assert sorted(p.name for p in (tmp_path / "depth" / "c").iterdir()) == [
+        "depth.png", "disparity.pfm", "method.txt", "msl_confidence.png", "msl_depth.png", "rig.yaml"]
+    for name in ("depth.png", "disparity.pfm"):
+        assert (tmp_path / "depth" / "c" / name).read_bytes() == (tmp_path / "out" / "c" / name).read_bytes()
 
 
 def _free_port() -> int:

@@ -143,3 +143,134 @@ def test_guided_sgm_equals_a_numpy_reference_and_gsm_changes_only_what_hints_rea
 
     with pytest.raises(MonobinoError, match="fit int16"):  # penalties whose 8-path sums would overflow
         guided_sgm_disparity(left, right, 12, None, replace(cfg, p2=20.0))
+
+
+def test_band_matcher_with_the_whole_range_as_band_is_the_full_matcher():
+    import cv2
+
+    from monobino.stereo.sgm import BAND, GuidedSGMConfig, _match
+
+    rng = np.random.default_rng(5)
+    left = cv2.GaussianBlur(rng.random((30, 60)).astype(np.float32), (0, 0), 1.2)
+    right = np.roll(left, -5, axis=1) + rng.normal(0, 0.01, left.shape).astype(np.float32)
+    hints = np.full(left.shape, np.nan, np.float32)
+    hints[::3, ::4] = 5.3
+    cfg = GuidedSGMConfig()
+    full = _match(left, right, BAND, hints, cfg, None)
+    band = _match(left, right, BAND, hints, cfg, np.zeros(left.shape, np.int32))
+    np.testing.assert_array_equal(full, band)  # NaNs in the same places, the same values elsewhere
+    assert np.isfinite(full).mean() > 0.8
+
+
+def _slanted_pair(h=120, w=240, seed=2):
+    """A textured plane whose disparity runs from 20 to 44 px across the image, rendered exactly
+    (the right view samples the left texture at x - d), and its GT."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    tex = cv2.GaussianBlur(rng.random((h, 2 * w)).astype(np.float32), (0, 0), 1.0)
+    xs = np.arange(w, dtype=np.float32)
+    gt = np.broadcast_to(20 + 24 * xs / w + 4 * np.arange(h, dtype=np.float32)[:, None] / h, (h, w)).astype(np.float32)
+    mx = np.broadcast_to(xs + 100, (h, w)).astype(np.float32)
+    my = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)).astype(np.float32)
+    left = cv2.remap(tex, mx, my, cv2.INTER_LINEAR)
+    # the right pixel x_r sees the surface point of left pixel x_r + d: solve x_r = x - d(x) by a few iterations
+    xr = xs[None, :].repeat(h, 0)
+    xl = xr + gt
+    for _ in range(5):
+        xl = xr + (20 + 24 * xl / w + 4 * my / h)
+    right = cv2.remap(tex, (xl + 100).astype(np.float32), my, cv2.INTER_LINEAR)
+    return left, right, gt
+
+
+def test_coarse_to_fine_matches_like_the_full_matcher():
+    from dataclasses import replace
+
+    from monobino.stereo.sgm import GuidedSGMConfig
+
+    left, right, gt = _slanted_pair()
+    cfg = GuidedSGMConfig()
+    full = guided_sgm_disparity(left, right, 64, None, replace(cfg, coarse_above_px=-1))
+    c2f = guided_sgm_disparity(left, right, 64, None, replace(cfg, coarse_above_px=0))
+    core = (slice(5, -5), slice(70, -5))  # the first ~45 columns have no match in the right view
+    for d in (full, c2f):
+        err = np.abs(d - gt)[core]
+        assert np.mean(np.isfinite(err)) > 0.9
+        assert np.nanmedian(err) < 0.25
+        assert np.mean(err > 1) < 0.03  # NaN > 1 is False: wrong answers only
+    # Guided: a wrong hint everywhere steers the coarse level, the bands and the fine level alike.
+    hints = np.full(left.shape, 30.0, np.float32)
+    pulled = guided_sgm_disparity(left, right, 64, hints, replace(cfg, coarse_above_px=0))
+    assert np.nanmedian(np.abs(pulled[core] - 30)) < 0.5
+
+
+def test_coarse_hints_keep_the_nearest_surface_and_drop_mixed_blocks():
+    from monobino.stereo.sgm import _pool_hints
+
+    hints = np.full((4, 4), np.nan, np.float32)
+    hints[0, 0], hints[1, 1] = 10.0, 11.0  # one surface: the nearer (larger) hint, halved
+    hints[0, 2], hints[1, 3] = 10.0, 30.0  # two surfaces 20 px apart: no hint
+    hints[2, 0] = 7.0
+    np.testing.assert_array_equal(_pool_hints(hints), np.array([[5.5, np.nan], [3.5, np.nan]], np.float32))
+
+
+def test_band_paths_equal_a_numpy_reference_with_bands_that_move():
+    """Each pixel's band starts at its own disparity: a path step compares the disparities two
+    neighbours' bands share, and reaches one outside the previous band only by the large step."""
+    from monobino.stereo.sgm import _DIRECTIONS, BAND, _band_sweeps, _p2_maps
+
+    rng = np.random.default_rng(1)
+    h, w = 9, 14
+    cost = rng.integers(0, 300, (h, w, BAND)).astype(np.int16)
+    lo = rng.integers(0, 40, (h, w)).astype(np.int32)
+    lo[3:6] = rng.integers(10, 13, (3, w))  # small shifts as well as shifts beyond the band
+    grey = rng.random((h, w)).astype(np.float32)
+    p1, p2, edge = np.int16(60), np.int16(500), np.float32(0.08)
+    got = _band_sweeps(cost, lo, grey, p1, p2, edge)
+    p2maps = _p2_maps(grey, p1, p2, edge)
+    want = np.zeros((h, w, BAND), np.int64)
+    for i, (dy, dx) in enumerate(_DIRECTIONS):
+        L = {}
+        ys = range(h) if dy >= 0 else range(h - 1, -1, -1)
+        xs = list(range(w) if dx >= 0 else range(w - 1, -1, -1))
+        for y in ys:
+            for x in xs:
+                py, px = y - dy, x - dx
+                c = cost[y, x].astype(np.int64)
+                if not (0 <= py < h and 0 <= px < w):
+                    L[y, x] = c
+                else:
+                    prev = {int(lo[py, px]) + k: int(v) for k, v in enumerate(L[py, px])}
+                    m, big, q1 = min(prev.values()), 10**9, int(p1)
+                    L[y, x] = np.array([c[k] + min(prev.get(d, big), prev.get(d - 1, big) + q1, prev.get(d + 1, big) + q1,
+                                                   m + int(p2maps[i, y, x])) - m
+                                        for k, d in enumerate(range(int(lo[y, x]), int(lo[y, x]) + BAND))])
+                want[y, x] += L[y, x]
+    np.testing.assert_array_equal(got, want)
+
+
+def test_band_costs_are_the_full_cost_volume_at_each_pixels_band():
+    import cv2
+
+    from monobino.stereo.sgm import BAND, COST_SCALE, _band_costs, _census
+
+    rng = np.random.default_rng(4)
+    h, w, nd = 10, 50, 40
+    left = cv2.GaussianBlur(rng.random((h, w)).astype(np.float32), (0, 0), 1.0)
+    right = np.roll(left, -3, axis=1)
+    cl, cr = _census(left, 3), _census(right, 3)
+    raw = np.full((h, w, nd), 24.0)
+    for d in range(nd):
+        for y in range(h):
+            for x in range(d, w):
+                raw[y, x, d] = bin(int(cl[y, x]) ^ int(cr[y, x - d])).count("1")
+    block = np.stack([cv2.boxFilter(raw[..., d], -1, (5, 5), normalize=False, borderType=cv2.BORDER_REPLICATE)
+                      for d in range(nd)], -1)
+    want_volume = np.floor(block * (COST_SCALE / (25 * 48)) + 0.5)
+    lo = np.repeat(rng.integers(0, nd - BAND, (h, w // 5)), 5, axis=1).astype(np.int32)  # runs of equal bands
+    lo[:, 7] += 1
+    got = np.empty((h, w, BAND), np.int16)
+    _band_costs(cl, cr, np.full((h, w), np.nan, np.float32), lo, nd, np.int16(24), 2,
+                np.int32(round(COST_SCALE / (25 * 48) * 65536)), np.float32(5), np.float32(1), got)
+    want = np.take_along_axis(want_volume, lo[..., None] + np.arange(BAND), axis=-1)
+    np.testing.assert_array_equal(got, want)

@@ -41,6 +41,9 @@ class RunArgs:
     (the paper's variants), or a network checkpoint (.pt) from ``monobino train``."""
     projector: Literal["on", "off"] = "on"
     """Use ir.png (on) or ir_off.png (off)."""
+    outputs: Literal["all", "depth"] = "all"
+    """``all``: the measurements, pictures, point cloud and report.html; ``depth``: only the
+    measurements (disparity.pfm, depth.png, msl_depth.png, msl_confidence.png, rig.yaml), for many frames."""
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
     """Stage settings."""
 
@@ -164,6 +167,7 @@ def cmd_view(args: ViewArgs) -> None:
 
 def cmd_run(args: RunArgs) -> None:
     import time
+    from concurrent.futures import ThreadPoolExecutor
 
     from monobino.io.capture import find_captures, read_capture
     from monobino.io.report import write_index
@@ -174,30 +178,46 @@ def cmd_run(args: RunArgs) -> None:
     check_method(method)
     folders = find_captures(args.capture) if args.capture.is_dir() else [args.capture]
     single = len(folders) == 1 and folders[0] == args.capture
-    done, busy = [], []
-    for folder in tqdm(folders, desc="run", unit="capture", disable=single):
-        try:
-            capture = read_capture(folder)
-            t0 = time.perf_counter()
-            res = run_pipeline(capture, method, args.pipeline, projector=args.projector)
-            seconds = time.perf_counter() - t0
-        except MonobinoError as e:
-            if single:
-                raise
-            print(f"monobino: skipping {folder}: {e}", file=sys.stderr)
-            continue
-        out = args.out if single else args.out / folder.name
-        write_result(out, capture, res.disparity, res.depth_m, res.msl_depth_m, method, args.projector,
-                     {"pipeline (rectify, structured light, hints, matching)": seconds},
-                     res.msl_confidence(capture.rig))
-        done.append((folder.name, f"{folder.name}/report.html", f"{100 * np.isfinite(res.depth_m).mean():.1f}%"))
-        busy.append(time.perf_counter() - t0)
-        print(f"{folder.name}: {method}: {100 * np.isfinite(res.disparity).mean():.1f}% of pixels with depth, "
-              f"structured light {100 * res.msl.density:.1f}%, {seconds:.2f} s; wrote {out}")
+    done, finished = [], []
+    # Over a folder, the next capture is read and the previous result written while a frame is
+    # processed (one of each in flight).
+    with ThreadPoolExecutor(1) as reader, ThreadPoolExecutor(1) as writer:
+        next_read = reader.submit(read_capture, folders[0])
+        writing = None
+        for i, folder in enumerate(tqdm(folders, desc="run", unit="capture", disable=single)):
+            reading = next_read
+            if i + 1 < len(folders):
+                next_read = reader.submit(read_capture, folders[i + 1])
+            try:
+                capture = reading.result()
+                t0 = time.perf_counter()
+                res = run_pipeline(capture, method, args.pipeline, projector=args.projector)
+                seconds = time.perf_counter() - t0
+            except MonobinoError as e:
+                if single:
+                    raise
+                print(f"monobino: skipping {folder}: {e}", file=sys.stderr)
+                continue
+            out = args.out if single else args.out / folder.name
+            if writing is not None:
+                writing.result()
+            writing = writer.submit(
+                lambda out=out, capture=capture, res=res, seconds=seconds: write_result(
+                    out, capture, res.disparity, res.depth_m, res.msl_depth_m, method, args.projector,
+                    {"pipeline (rectify, structured light, hints, matching)": seconds},
+                    res.msl_confidence(capture.rig), args.outputs))
+            page = "report.html" if args.outputs == "all" else "depth.png"
+            done.append((folder.name, f"{folder.name}/{page}", f"{100 * np.isfinite(res.depth_m).mean():.1f}%"))
+            finished.append(time.perf_counter())
+            print(f"{folder.name}: {method}: {100 * np.isfinite(res.disparity).mean():.1f}% of pixels with depth, "
+                  f"structured light {100 * res.msl.density:.1f}%, {seconds:.2f} s; writing {out}")
+        if writing is not None:
+            writing.result()
     if not single:
         write_index(args.out / "index.html", f"monobino run: {args.capture}", done)
-        steady = busy[1:] or busy  # the first frame compiles and fills the caches
-        rate = f"; {len(steady) / sum(steady):.2f} frames/s after the first" if steady else ""
+        # The first frame compiles and fills the caches: the rate is that of the frames after it.
+        rate = (f"; {(len(finished) - 1) / (finished[-1] - finished[0]):.2f} frames/s after the first"
+                if len(finished) > 1 else "")
         print(f"{len(done)} of {len(folders)} captures{rate}; index in {args.out / 'index.html'}")
 
 

@@ -20,8 +20,12 @@ from monobino.threads import available_cpus
 
 def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m: np.ndarray,
                  msl_depth_m: np.ndarray, method: str, projector: str = "on",
-                 timings: dict[str, float] | None = None, msl_confidence: np.ndarray | None = None) -> None:
+                 timings: dict[str, float] | None = None, msl_confidence: np.ndarray | None = None,
+                 outputs: str = "all") -> None:
     """Write a method's result into ``out_dir`` as one atomic replacement of the folder.
+
+    ``outputs="depth"`` writes only the measurements (``disparity.pfm``, ``depth.png``,
+    ``msl_depth.png``, ``msl_confidence.png``, ``rig.yaml``): what a loop over many frames keeps.
 
     Files: ``disparity.pfm`` (float32, NaN = none), ``depth.png`` and ``msl_depth.png`` (uint16 mm,
     0 = none), ``msl_confidence.png`` when given (8-bit, the structured light's uniqueness margin
@@ -31,6 +35,8 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
     with colour bars in metres, the method, the rig, the timings (seconds) and, with ground truth,
     the metrics.
     """
+    if outputs not in ("all", "depth"):
+        raise ValueError(f"outputs: 'all' or 'depth', got {outputs!r}")
     gt = capture.gt.disparity if capture.gt is not None else None
     finite = disparity[np.isfinite(disparity)]
     lo, hi = (np.percentile(finite, [1, 99]) if finite.size else (0.0, 1.0))
@@ -43,6 +49,12 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
                 pool.submit(write_depth_png, stage / "msl_depth.png", msl_depth_m)]
         if msl_confidence is not None:
             jobs.append(pool.submit(write_image, stage / "msl_confidence.png", msl_confidence))
+        save_rig(capture.rig, stage / "rig.yaml")
+        (stage / "method.txt").write_text(method + "\n")
+        if outputs == "depth":
+            for job in jobs:
+                job.result()
+            return
         # Depth colours span the disparity preview's range through eq. 2, so outliers do not squash them.
         bf = capture.rig.stereo_baseline_m * capture.rig.rgb.fx
         zlo, zhi = (bf / hi, bf / lo) if 0 < lo < hi else (0.3, 5.0)
@@ -51,7 +63,6 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
         jobs += [pool.submit(write_image, stage / f"{name}_preview.png", img) for name, img in previews.items()]
         points, valid = depth_to_points(depth_m, capture.rig.rgb)
         jobs.append(pool.submit(write_ply, stage / "cloud.ply", points, capture.rgb[valid]))
-        save_rig(capture.rig, stage / "rig.yaml")
         panels = [("RGB (left, reference view)", capture.rgb, None),
                   (f"IR, projector {'on' if projector == 'on' else 'off'}", capture.ir if projector == "on" else capture.ir_off, None)]
         if capture.ir_off is not None and projector == "on":
@@ -73,6 +84,5 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
                  ("pixels with depth", f"{100 * np.isfinite(depth_m).mean():.1f}%")]
         facts += [(f"time: {k}", f"{v:.3f} s") for k, v in (timings or {}).items()]
         write_run_report(stage / "report.html", f"monobino run: {capture.name or 'capture'}", panels, facts, metrics)
-        (stage / "method.txt").write_text(method + "\n")
         for job in jobs:
             job.result()  # a failed write raises here, inside the staging folder: nothing is replaced
