@@ -22,6 +22,7 @@ the training seeds (1000–1007): fewer wrong answers (11% of the pixels instead
 from __future__ import annotations
 
 import threading
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -269,56 +270,11 @@ def _sweep(cl, cr, grey, hints, nd, half, br, mult, lam, sigma, p1, p2, edge_sca
         y += dy
 
 
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def _select(acc, uniqueness, lr_max_diff):
-    """Winner-take-all with a uniqueness test, a left-right check and a parabola subpixel fit.
-
-    The winners are found with vectorised minima of packed int32 keys ``(cost + 2^15) << 10 | d``
-    (the smallest cost, then the smallest d), not with branches.
-    """
-    h, w, nd = acc.shape
-    disp = np.full((h, w), np.nan, np.float32)
-    big = np.int32(0x7FFFFFFF)
-    for y in nb.prange(h):
-        # Right-view winners from the same volume: pixel q of the right image sees (q + d, d).
-        best_r = np.empty(w, np.int32)
-        for q in range(w):
-            best_r[q] = big
-        for d in range(nd):
-            for x in range(d, w):
-                k = ((np.int32(acc[y, x, d]) + 32768) << 10) | d
-                best_r[x - d] = min(best_r[x - d], k)
-        for x in range(w):
-            a = acc[y, x]
-            kmin = big
-            for d in range(nd):
-                kmin = min(kmin, ((np.int32(a[d]) + 32768) << 10) | d)
-            bd = kmin & 1023
-            best = (kmin >> 10) - 32768
-            second = np.int32(1 << 30)
-            for d in range(nd):
-                v = np.int32(a[d]) if abs(d - bd) > 1 else np.int32(1 << 30)
-                second = min(second, v)
-            if second - best < uniqueness * abs(second):
-                continue
-            if bd > x:
-                continue
-            sub = np.float32(bd)
-            if 0 < bd < nd - 1:
-                den = np.float32(a[bd - 1]) - 2 * np.float32(a[bd]) + np.float32(a[bd + 1])
-                if den > 0:
-                    sub = bd + 0.5 * (np.float32(a[bd - 1]) - np.float32(a[bd + 1])) / den
-            if lr_max_diff > 0 and abs((best_r[x - bd] & 1023) - bd) > lr_max_diff:
-                continue
-            disp[y, x] = sub
-    return disp
-
-
 # Coarse to fine: at the fine level each pixel searches its own band lo[y, x] .. lo[y, x] + K - 1 of
-# absolute disparities (K = GuidedSGMConfig.band), around twice the coarse level's answer. The costs
+# absolute disparities (K = BAND), around twice the coarse level's answer. The costs
 # and the path recurrence are those above; a path step compares the disparities that the two
 # neighbours' bands share, and a disparity outside the previous pixel's band is reachable only by
-# the large step (min + P2). With one band 0 .. nd - 1 everywhere this is the full matcher, exactly.
+# the large step (min + P2). With one band covering the whole range this is the full matcher, exactly.
 _OUT_OF_BAND = np.int16(20000)  # + P1 still fits int16
 BAND = 8
 """Disparities searched per pixel at the fine level (a constant, so that the compiler unrolls the band)."""
@@ -470,9 +426,14 @@ def _band_sweeps(cost, lo, grey, p1, p2, edge_scale):
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def _band_select(acc, lo, nd, uniqueness, lr_max_diff):
-    """:func:`_select` at the fine level. A winner at the edge of its band, where the band does not
-    end the search range, is no minimum of the band: rejected."""
+def _select(acc, lo, nd, uniqueness, lr_max_diff):
+    """Winner-take-all with a uniqueness test, a left-right check and a parabola subpixel fit, over
+    each pixel's band of ``acc`` (lo = 0 and a band of nd: the whole range).
+
+    The winners are found with vectorised minima of packed int32 keys ``(cost + 2^15) << 10 | k``
+    (the smallest cost, then the smallest k), not with branches. A winner at the edge of its band,
+    where the band does not end the search range, is no minimum of the band: rejected.
+    """
     h, w, nk = acc.shape
     disp = np.full((h, w), np.nan, np.float32)
     big = np.int32(0x7FFFFFFF)
@@ -520,12 +481,9 @@ def _pool_hints(hints: np.ndarray) -> np.ndarray:
     2×2 block, halved; a block whose hints spread over more than one coarse pixel has none."""
     h, w = hints.shape[0] // 2 * 2, hints.shape[1] // 2 * 2
     blocks = hints[:h, :w].reshape(h // 2, 2, w // 2, 2).transpose(0, 2, 1, 3).reshape(h // 2, w // 2, 4)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            hi, lo = np.nanmax(blocks, -1), np.nanmin(blocks, -1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN blocks
+        hi, lo = np.nanmax(blocks, -1), np.nanmin(blocks, -1)
     return np.where(hi - lo <= 2.0, hi / 2, np.nan).astype(np.float32)
 
 
@@ -638,11 +596,11 @@ def _match(left, right, nd, hints, config, lo):
     if lo is not None:
         cost = np.empty((left.shape[0], left.shape[1], BAND), np.int16)
         _band_costs(cl, cr, hints, lo, nd, half, br, mult, lam, sigma, cost)
-        return _band_select(_band_sweeps(cost, lo, left, p1, p2, edge), lo, nd, uniqueness, lr)
+        return _select(_band_sweeps(cost, lo, left, p1, p2, edge), lo, nd, uniqueness, lr)
     # One (H, W, D) int16 volume: the sum of the 8 paths' costs. Matching costs are computed on the
     # fly, row by row, in each of the two sweeps.
     with _path_sum_buffer((left.shape[0], left.shape[1], nd)) as acc:
         acc[:] = 0
         _sweep(cl, cr, left, hints, nd, half, br, mult, lam, sigma, p1, p2, edge, 1, True, acc)
         _sweep(cl, cr, left, hints, nd, half, br, mult, lam, sigma, p1, p2, edge, -1, False, acc)
-        return _select(acc, uniqueness, lr)
+        return _select(acc, np.zeros(left.shape, np.int32), nd, uniqueness, lr)
