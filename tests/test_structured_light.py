@@ -297,3 +297,34 @@ def test_sparse_dots_are_matched_at_a_coarse_level_also_for_odd_sizes():
     assert np.median(np.abs(odd.depth_m[both] / even.depth_m[:479, :639][both] - 1)) < 1e-3
     gt = cap.gt.depth_ir_m
     assert np.median(np.abs(even.depth_m[even.valid] / gt[even.valid] - 1)) < 0.005
+
+
+def test_a_tilted_reference_wall_gives_the_same_depth_once_the_rig_knows_its_plane(tmp_path):
+    from dataclasses import replace
+
+    from monobino.rig import load_rig, save_rig
+
+    base = preset("half")
+    n = cv2.Rodrigues(np.deg2rad(np.array([4.0, -8.0, 0.0])))[0] @ np.array([0.0, 0.0, 1.0])
+    tilted = replace(base, reference_normal=n, reference_distance_m=0.85)
+    assert abs(tilted.reference_tilt_deg - 8.9) < 0.1
+    reference = render_reference(tilted)
+    ideal_reference = render_reference(base)
+    np.testing.assert_array_equal(ideal_reference, render_reference(replace(base, reference_normal=np.array([0, 0, 1.0]))))
+    for z in (1.0, 2.0):
+        cap = simulate_capture(tilted, 1, scene=plane_scene(z, (0.1, 0.0, -1.0)), reference=reference)
+        gt = cap.gt.depth_ir_m
+        known = msl_depth(cap.ir, reference, tilted)
+        ideal = msl_depth(cap.ir, ideal_reference, base)  # an ideal device on the same scene
+        rel = np.median(np.abs(known.depth_m[known.valid] / gt[known.valid] - 1))
+        rel_ideal = np.median(np.abs(ideal.depth_m[ideal.valid] / gt[ideal.valid] - 1))
+        assert known.density > ideal.density - 0.05 and rel < max(1.5 * rel_ideal, 0.003), (z, known.density, rel, rel_ideal)
+        ignored = msl_depth(cap.ir, reference, base)  # the tilt ignored: a wall at 0.80 m assumed
+        bias = np.median(np.abs(ignored.depth_m[ignored.valid] / gt[ignored.valid] - 1))
+        assert bias > 5 * rel + 0.02, (z, bias, rel)
+    # The plane travels in the rig file.
+    path = tmp_path / "rig.yaml"
+    save_rig(tilted, path)
+    again = load_rig(path)
+    np.testing.assert_allclose(again.reference_normal, n / np.linalg.norm(n), atol=1e-12)
+    assert again.reference_distance_m == 0.85

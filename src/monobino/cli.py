@@ -1,10 +1,10 @@
-"""The ``monobino`` command line: demo, run, simulate, evaluate, train, modify, spacetime, rig, view."""
+"""The ``monobino`` command line: demo, run, simulate, evaluate, train, modify, spacetime, calibrate, rig, view."""
 
 from __future__ import annotations
 
 import shutil
 import sys
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
@@ -16,6 +16,7 @@ from tqdm import tqdm
 from monobino.errors import MonobinoError
 from monobino.evaluation.evaluate import EvaluationConfig
 from monobino.pipeline import PipelineConfig
+from monobino.rig.calibrate import BoardConfig
 from monobino.simulate.modified_right import ModifyConfig
 from monobino.simulate.render import SimConfig
 from monobino.spacetime.stereo import SpacetimeConfig
@@ -67,6 +68,9 @@ class SimulateArgs:
     sequence_frames: int = 0
     """Sequence mode: also render this many frames of each scene under a moving pattern, seen by both
     cameras, into CAPTURE/sequence/ (input of ``monobino spacetime``)."""
+    calibration_views: int = 0
+    """Calibration mode: instead of scenes, write OUT as a calibration folder for ``monobino
+    calibrate``: this many checkerboard views seen by both cameras and two walls (0.8 and 1.3 m)."""
 
 
 @dataclass(frozen=True)
@@ -131,6 +135,21 @@ class SpacetimeArgs:
     """Matching settings."""
     write_gt: bool = False
     """Also store the result as the capture's gt/disparity.pfm and gt/depth.png (a real test set)."""
+
+
+@dataclass(frozen=True)
+class CalibrateArgs:
+    """A rig file and the reference image from calibration images: checkerboard views seen by both
+    cameras (stereo/rgb_NN.png, stereo/ir_NN.png) and two or more walls (walls/NAME/board.png: IR,
+    projector off, a checkerboard flat on the wall; walls/NAME/speckle.png: IR, projector on, the bare
+    wall; the first wall in name order is the reference)."""
+
+    folder: tyro.conf.Positional[Path]
+    """The calibration folder."""
+    out: Path
+    """Output folder (replaced atomically): rig.yaml, reference.png, calibration.json."""
+    board: BoardConfig = field(default_factory=BoardConfig)
+    """The printed checkerboard."""
 
 
 @dataclass(frozen=True)
@@ -235,6 +254,13 @@ def cmd_simulate(args: SimulateArgs) -> None:
     cfg = args.sim
     if args.sequence_frames < 0:
         raise MonobinoError(f"--sequence-frames: must be >= 0, got {args.sequence_frames}")
+    if args.calibration_views:
+        from monobino.simulate.calibration import render_calibration_set
+
+        render_calibration_set(rig, args.out, args.calibration_views, seed=args.seed, cfg=cfg)
+        print(f"calibration folder {args.out}: {args.calibration_views} checkerboard views, 2 walls "
+              f"(monobino calibrate {args.out} --out RIG_DIR)")
+        return
     reference = render_reference(rig, cfg)
     args.out.mkdir(parents=True, exist_ok=True)
     for i in tqdm(range(args.scenes), desc="simulate", unit="scene"):
@@ -319,6 +345,37 @@ def cmd_spacetime(args: SpacetimeArgs) -> None:
     print(run_spacetime(args.capture, args.out or args.capture / "spacetime", args.frames, args.spacetime, args.write_gt))
 
 
+def cmd_calibrate(args: CalibrateArgs) -> None:
+    import json
+
+    from monobino.atomic import atomic_output_dir
+    from monobino.io.images import write_image
+    from monobino.rig import save_rig
+    from monobino.rig.calibrate import calibrate_folder
+
+    if not args.folder.is_dir():
+        raise MonobinoError(f"{args.folder}: not a folder")
+    if min(args.board.corners) < 2 or args.board.square_mm <= 0:
+        raise MonobinoError(f"--board: corners must be >= 2 and square-mm > 0, got {args.board.corners}, {args.board.square_mm}")
+    rig, reference, report = calibrate_folder(args.folder, args.board)
+    for name in report.views_without_board:
+        print(f"monobino: {name}: the board is not found in both images; view left out", file=sys.stderr)
+    for name in report.views_dropped:
+        print(f"monobino: {name}: reprojection error {max(report.rms_px[name].values()):.2f} px stands out; view "
+              "left out", file=sys.stderr)
+    with atomic_output_dir(args.out) as stage:
+        save_rig(rig, stage / "rig.yaml")
+        write_image(stage / "reference.png", reference)
+        (stage / "calibration.json").write_text(json.dumps(asdict(report), indent=1, default=float))
+    worst = max(report.rms_px.items(), key=lambda kv: max(kv[1].values()))
+    print(f"{len(report.views_used)} views: stereo RMS {report.stereo_rms_px:.3f} px (worst view {worst[0]}: "
+          f"{max(worst[1].values()):.3f} px); fx {rig.rgb.fx:.2f} / {rig.ir.fx:.2f} px, stereo baseline "
+          f"{1000 * rig.stereo_baseline_m:.2f} mm, projector {1000 * rig.msl_baseline_m:.2f} mm "
+          f"(y {1000 * rig.projector_centre_in_ir[1]:.2f}, z {1000 * rig.projector_centre_in_ir[2]:.2f} mm, fit "
+          f"{report.projector_fit_rms_px:.2f} px), Z_ref {rig.reference_distance_m:.4f} m tilted "
+          f"{rig.reference_tilt_deg:.2f} deg; wrote {args.out}")
+
+
 def cmd_rig(args: RigArgs) -> None:
     from monobino.rig import TEMPLATE, load_rig, preset, rig_to_dict
 
@@ -343,6 +400,7 @@ COMMANDS = {
     "train": (TrainArgs, cmd_train),
     "modify": (ModifyArgs, cmd_modify),
     "spacetime": (SpacetimeArgs, cmd_spacetime),
+    "calibrate": (CalibrateArgs, cmd_calibrate),
     "rig": (RigArgs, cmd_rig),
     "view": (ViewArgs, cmd_view),
 }

@@ -51,6 +51,11 @@ class Rig:
 
     ``T_ir_from_rgb`` maps points from the RGB camera frame into the IR camera frame;
     ``T_projector_from_ir`` maps points from the IR frame into the projector frame. Metres.
+
+    The reference image shows the pattern on a flat wall that crosses the IR camera's optical axis
+    at ``reference_distance_m`` (``Z_ref``) with the unit normal ``reference_normal`` (IR frame,
+    pointing away from the camera; (0, 0, 1): perpendicular to the axis, the paper's set-up): the
+    plane ``n · X = n_z Z_ref``.
     """
 
     rgb: PinholeCamera
@@ -59,6 +64,22 @@ class Rig:
     T_projector_from_ir: np.ndarray
     reference_distance_m: float
     projector: Projector = field(default_factory=Projector)
+    reference_normal: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+
+    @property
+    def reference_tilt_deg(self) -> float:
+        """Angle between the reference wall's normal and the IR camera's axis, degrees."""
+        n = np.asarray(self.reference_normal, float)
+        return float(np.degrees(np.arccos(np.clip(n[2] / np.linalg.norm(n), -1, 1))))
+
+    def reference_inverse_depth(self, K: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
+        """(3,) ``(a, b, c)``: the reference wall's inverse z-depth at pixel (u, v) of a camera at the
+        IR camera's centre with intrinsics ``K``, rotated by ``R`` (IR → that camera; None = the IR
+        camera itself) is ``a u + b v + c``, 1/m."""
+        n = np.asarray(self.reference_normal, float)
+        n = n / np.linalg.norm(n)
+        distance = n[2] * self.reference_distance_m  # the plane n . X = distance, unchanged by a rotation
+        return ((n if R is None else R @ n) @ np.linalg.inv(K)) / distance
 
     @property
     def T_rgb_from_ir(self) -> np.ndarray:
@@ -122,4 +143,5 @@ class Rig:
             T_projector_from_ir=self.T_projector_from_ir.copy(),
             reference_distance_m=self.reference_distance_m,
             projector=self.projector,
+            reference_normal=np.array(self.reference_normal, float),
         )

@@ -27,8 +27,11 @@ T_ir_from_rgb: [[1,0,0,-0.09414],[0,1,0,0],[0,0,1,0],[0,0,0,1]]
 # Maps IR-frame points into the projector frame: here the projector sits 63 mm left of the IR
 # camera (between the two cameras). The sign of the structured-light disparity follows from it.
 T_projector_from_ir: [[1,0,0,0.063],[0,1,0,0],[0,0,1,0],[0,0,0,1]]
-# Distance of the flat wall on which reference.png was captured (the paper: 0.80 m).
+# Distance of the flat wall on which reference.png was captured, along the IR camera's axis (the
+# paper: 0.80 m), and optionally the wall's unit normal in the IR frame when it was not perpendicular
+# to that axis (monobino calibrate measures both).
 reference_distance_m: 0.80
+# reference_normal: [0, 0, 1]
 # Optional: the virtual projector the simulator renders (a real device needs none of this).
 # projector: {n_dots: 11000, tiles: [3, 3], centre_gain: 1.6, field_scale: 1.15, dot_sigma_px: 1.0, power: 1.0}
 """
@@ -129,7 +132,20 @@ def rig_from_dict(d: Any, source: str = "rig") -> Rig:
             else:
                 kwargs[key] = _number(value, _where(source, "projector." + key), positive=True)
         projector = Projector(**kwargs)
-    rig = Rig(rgb, ir, T_ir_from_rgb, T_projector_from_ir, z_ref, projector)
+    normal = np.array([0.0, 0.0, 1.0])
+    if d.get("reference_normal") is not None:
+        where = _where(source, "reference_normal")
+        n = d["reference_normal"]
+        if not isinstance(n, (list, tuple)) or len(n) != 3:
+            raise MonobinoError(f"{where}: expected [nx, ny, nz], got {n!r}")
+        normal = np.array([_number(v, where) for v in n])
+        if np.linalg.norm(normal) < 1e-9:
+            raise MonobinoError(f"{where}: the normal is zero")
+        normal = normal / np.linalg.norm(normal)
+        if normal[2] < 0.5:
+            raise MonobinoError(f"{where}: the wall must face the IR camera within 60 degrees (n_z > 0.5), got "
+                                f"{normal.round(4).tolist()}")
+    rig = Rig(rgb, ir, T_ir_from_rgb, T_projector_from_ir, z_ref, projector, normal)
     c = rig.projector_centre_in_ir
     if abs(c[0]) < 1e-4 or np.hypot(c[1], c[2]) > 0.05 * abs(c[0]):
         raise MonobinoError(
@@ -154,6 +170,7 @@ def rig_to_dict(rig: Rig) -> dict:
         "T_ir_from_rgb": rig.T_ir_from_rgb.tolist(),
         "T_projector_from_ir": rig.T_projector_from_ir.tolist(),
         "reference_distance_m": float(rig.reference_distance_m),
+        **({"reference_normal": [float(v) for v in rig.reference_normal]} if rig.reference_tilt_deg > 0 else {}),
         "projector": proj,
     }
 

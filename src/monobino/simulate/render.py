@@ -61,15 +61,20 @@ def _cast(scene: Scene, rig: Rig, view: str):
 
 
 def render_reference(rig: Rig, cfg: SimConfig = SimConfig(), pattern: DotPattern | None = None) -> np.ndarray:
-    """The reference image: the pattern on a white wall at ``Z_ref``, perpendicular to the IR axis.
+    """The reference image: the pattern on a white wall through ``(0, 0, Z_ref)`` of the IR frame
+    with the rig's ``reference_normal`` (perpendicular to the IR axis by default).
 
     Returns:
         (H, W) float32 in [0, 1], IR camera.
     """
     pattern = make_pattern(rig, cfg.pattern_seed) if pattern is None else pattern
     T = rig.T_rgb_from_ir
-    wall = Rect(transform_points(T, np.array([0, 0, rig.reference_distance_m])), T[:3, 0], T[:3, 1], 100.0, 100.0,
-                Material("plain", np.ones(3), 1.0, phases=np.zeros(1)))
+    n = np.asarray(rig.reference_normal, float) / np.linalg.norm(rig.reference_normal)
+    a1 = np.cross([0.0, 1.0, 0.0], n)
+    a1 /= np.linalg.norm(a1)
+    a2 = np.cross(n, a1)
+    wall = Rect(transform_points(T, np.array([0, 0, rig.reference_distance_m])), T[:3, :3] @ a1, T[:3, :3] @ a2,
+                100.0, 100.0, Material("plain", np.ones(3), 1.0, phases=np.zeros(1)))
     scene = Scene([wall], ambient=1.0)
     t_ir, *_ = _cast(scene, rig, "ir")
     depth_ir = t_ir.reshape(rig.ir.height, rig.ir.width)

@@ -138,15 +138,13 @@ def _geometry(rig: Rig) -> tuple[np.ndarray | None, np.ndarray, float]:
     # Rotation angle times the focal length: how far pixels move. Below 0.05 px nothing is resampled.
     angle = np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))
     if angle * f < 0.05:
-        return None, np.array([0.0, 0.0, 1.0 / rig.reference_distance_m]), f * float(c[0])
+        return None, rig.reference_inverse_depth(K), f * float(c[0])
     if np.hypot(c[1], c[2]) > 0.5 * abs(c[0]):
         raise MonobinoError("rig: the projector's offset from the IR camera is mostly along y or z "
                             f"({c[0]:.4f}, {c[1]:.4f}, {c[2]:.4f} m); structured light needs it along x")
-    # The wall z = Z_ref of the IR frame, seen from the rotated camera: n' . X' = Z_ref, n' = R e_z;
-    # for the ray K^-1 (u, v, 1) its inverse depth is n' . K^-1 (u, v, 1) / Z_ref, affine in (u, v).
-    n = R @ np.array([0.0, 0.0, 1.0])
-    inv = (n @ np.linalg.inv(K)) / rig.reference_distance_m
-    return R, inv, f * float((R @ c)[0])
+    # The reference wall n . X = d of the IR frame, seen from the rotated camera: (R n) . X' = d; for the
+    # ray K^-1 (u, v, 1) its inverse depth is (R n) . K^-1 (u, v, 1) / d, affine in (u, v).
+    return R, rig.reference_inverse_depth(K, R), f * float((R @ c)[0])
 
 
 def _back_maps(rig: Rig, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -262,7 +260,7 @@ def prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig = MSLCo
     """
     key = (zlib.crc32(np.ascontiguousarray(reference).view(np.uint8)), reference.shape, reference.dtype.str,
            rig.ir.K.tobytes(), rig.ir.D.tobytes(), rig.T_projector_from_ir.tobytes(), rig.reference_distance_m,
-           config, min_depth_m)
+           np.asarray(rig.reference_normal, float).tobytes(), config, min_depth_m)
     if key in _REFERENCE_CACHE:
         return _REFERENCE_CACHE[key]
     ref = np.ascontiguousarray(reference, dtype=np.float32)
