@@ -160,8 +160,8 @@ def wall_plane(board_ir: np.ndarray, ir: PinholeCamera, board: BoardConfig, name
 
 
 def _patch_shifts(a: np.ndarray, b: np.ndarray, patch: int) -> tuple[np.ndarray, np.ndarray]:
-    """Shift of image b against image a at patch centres (phase correlation): centres (N, 2) and
-    shifts (N, 2), pixels; patches where the correlation is weak are left out."""
+    """Shift of image b against image a at patch centres (phase correlation, then ECC): centres
+    (N, 2) and shifts (N, 2), pixels; patches where the correlation is weak are left out."""
     h, w = a.shape
     win = cv2.createHanningWindow((patch, patch), cv2.CV_64F)
     centres, shifts = [], []
@@ -185,10 +185,8 @@ def _patch_shifts(a: np.ndarray, b: np.ndarray, patch: int) -> tuple[np.ndarray,
                                                (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-4), None, 3)
             except cv2.error:
                 continue
-            dx, dy = float(warp[0, 2]) - x0, float(warp[1, 2]) - y0
-            if True:
-                centres.append((x0 + (patch - 1) / 2, y0 + (patch - 1) / 2))
-                shifts.append((dx, dy))
+            centres.append((x0 + (patch - 1) / 2, y0 + (patch - 1) / 2))
+            shifts.append((float(warp[0, 2]) - x0, float(warp[1, 2]) - y0))
     return np.array(centres, float).reshape(-1, 2), np.array(shifts, float).reshape(-1, 2)
 
 
