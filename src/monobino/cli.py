@@ -68,6 +68,13 @@ class SimulateArgs:
     sequence_frames: int = 0
     """Sequence mode: also render this many frames of each scene under a moving pattern, seen by both
     cameras, into CAPTURE/sequence/ (input of ``monobino spacetime``)."""
+    realism: Literal["ideal", "typical", "poor"] = "ideal"
+    """ideal: the device is exactly its rig file; typical / poor: it renders with calibration errors,
+    lens distortion, a misplaced and tilted reference wall and defocused dots, and the capture's
+    rig.yaml is what calibration would give (values and the true rig in CAPTURE/realism.yaml)."""
+    calibrated: Path | None = None
+    """A ``monobino calibrate`` output folder (rig.yaml, reference.png) for the same simulated device
+    (same --realism, --preset or --rig): the captures carry that rig and reference image."""
     calibration_views: int = 0
     """Calibration mode: instead of scenes, write OUT as a calibration folder for ``monobino
     calibrate``: this many checkerboard views seen by both cameras and two walls (0.8 and 1.3 m)."""
@@ -241,6 +248,9 @@ def cmd_run(args: RunArgs) -> None:
 
 
 def cmd_simulate(args: SimulateArgs) -> None:
+    from dataclasses import replace
+
+    from monobino.atomic import atomic_write_text
     from monobino.io.capture import write_capture
     from monobino.rig import load_rig, preset
     from monobino.simulate import simulate_capture
@@ -254,25 +264,42 @@ def cmd_simulate(args: SimulateArgs) -> None:
     cfg = args.sim
     if args.sequence_frames < 0:
         raise MonobinoError(f"--sequence-frames: must be >= 0, got {args.sequence_frames}")
+    from monobino.simulate.realism import REALISM, device_rigs, realism_record
+
+    level = REALISM[args.realism]
+    true_rig, told = device_rigs(rig, level, cfg.pattern_seed)  # one device: its errors do not change per scene
+    cfg = replace(cfg, focus_distance_m=level.focus_distance_m, defocus_px_m=level.defocus_px_m)
     if args.calibration_views:
         from monobino.simulate.calibration import render_calibration_set
 
-        render_calibration_set(rig, args.out, args.calibration_views, seed=args.seed, cfg=cfg)
+        render_calibration_set(true_rig, args.out, args.calibration_views, seed=args.seed, cfg=cfg)
         print(f"calibration folder {args.out}: {args.calibration_views} checkerboard views, 2 walls "
               f"(monobino calibrate {args.out} --out RIG_DIR)")
         return
-    reference = render_reference(rig, cfg)
+    reference = render_reference(true_rig, cfg)
+    if args.calibrated is not None:
+        from monobino.io.images import read_image
+
+        told = load_rig(args.calibrated / "rig.yaml")
+        reference = read_image(args.calibrated / "reference.png", grey=True)
+        if told.image_size != rig.image_size:
+            raise MonobinoError(f"{args.calibrated / 'rig.yaml'}: {told.image_size}, the simulated device is {rig.image_size}")
     args.out.mkdir(parents=True, exist_ok=True)
+    record = yaml.safe_dump(realism_record(args.realism, level, true_rig), sort_keys=False, default_flow_style=None)
     for i in tqdm(range(args.scenes), desc="simulate", unit="scene"):
         seed = args.seed + i
         folder = args.out / f"scene_{seed:05d}"
         if args.sequence_frames:
             from monobino.simulate.sequence import SEQUENCE_DIR, simulate_sequence, write_sequence
 
+            if args.realism != "ideal":
+                raise MonobinoError("--realism: sequences are rendered ideal only")
             if len(list((folder / SEQUENCE_DIR).glob("right_*.png"))) != args.sequence_frames:
                 write_sequence(simulate_sequence(rig, seed, args.sequence_frames, cfg, progress=True), folder)
         elif not (folder / "rig.yaml").exists():
-            write_capture(simulate_capture(rig, seed, cfg, reference=reference), folder)
+            write_capture(simulate_capture(true_rig, seed, cfg, reference=reference, described_as=told), folder)
+            if args.realism != "ideal":
+                atomic_write_text(folder / "realism.yaml", record)
     print(f"{args.scenes} captures in {args.out}")
 
 

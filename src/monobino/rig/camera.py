@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+import cv2
 import numpy as np
 
 
@@ -84,3 +85,31 @@ class PinholeCamera:
             u = self.fx * points[..., 0] / z + self.cx
             v = self.fy * points[..., 1] / z + self.cy
         return u, v, z
+
+    def lens_rays(self) -> np.ndarray:
+        """Rays through every pixel centre of the real, distorted image (:meth:`pixel_rays` when the
+        camera has no distortion).
+
+        Returns:
+            (H, W, 3) float64 directions with z = 1, camera frame.
+        """
+        if not self.has_distortion:
+            return self.pixel_rays()
+        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
+        pts = np.stack([u.ravel(), v.ravel()], -1)[:, None]
+        xy = cv2.undistortPointsIter(pts, self.K, self.D, None, None,
+                                     (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-12)).reshape(-1, 2)
+        return np.column_stack([xy, np.ones(len(xy))]).reshape(self.height, self.width, 3)
+
+    def project_lens(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`project` through the lens: pixel positions in the real, distorted image."""
+        if not self.has_distortion:
+            return self.project(points)
+        shape = points.shape[:-1]
+        pts = points.reshape(-1, 3).astype(np.float64)
+        z = pts[:, 2]
+        uv = np.full((len(pts), 2), np.nan)
+        front = z > 1e-9
+        if front.any():
+            uv[front] = cv2.projectPoints(pts[front], np.zeros(3), np.zeros(3), self.K, self.D)[0].reshape(-1, 2)
+        return uv[:, 0].reshape(shape), uv[:, 1].reshape(shape), z.reshape(shape)

@@ -6,7 +6,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from monobino.errors import MonobinoError
 from monobino.io.capture import Capture, GroundTruth
 from monobino.rig import Rig, rectification
 from monobino.rig.rig import transform_points
@@ -36,6 +35,11 @@ class SimConfig:
     """Read-noise standard deviation."""
     pattern_seed: int = 1234
     """Seed of the projector's dot pattern (a device constant, the same for every scene)."""
+    focus_distance_m: float = 0.0
+    """The IR lens's focus distance; 0 = every depth in focus."""
+    defocus_px_m: float = 0.0
+    """Dot blur (Gaussian sigma, pixels at 1280 px width) per dioptre of defocus: a dot at z gets
+    ``defocus_px_m · |1/z - 1/focus_distance_m|`` on top of its own size."""
 
 
 def _shade(scene: Scene, p: np.ndarray, normal: np.ndarray) -> np.ndarray:
@@ -49,7 +53,7 @@ def _cast(scene: Scene, rig: Rig, view: str):
     """Cast one ray per pixel of ``view`` ('rgb' or 'ir'). Returns z-depth in that camera, hit points
     (RGB frame), normals and albedos, each (H*W, ...)."""
     cam = rig.rgb if view == "rgb" else rig.ir
-    rays = cam.pixel_rays().reshape(-1, 3)
+    rays = cam.lens_rays().reshape(-1, 3)
     if view == "rgb":
         origin, dirs = np.zeros(3), rays
     else:
@@ -78,7 +82,7 @@ def render_reference(rig: Rig, cfg: SimConfig = SimConfig(), pattern: DotPattern
     scene = Scene([wall], ambient=1.0)
     t_ir, *_ = _cast(scene, rig, "ir")
     depth_ir = t_ir.reshape(rig.ir.height, rig.ir.width)
-    img = cfg.reference_ambient + render_dots(scene, rig, pattern, depth_ir)
+    img = cfg.reference_ambient + render_dots(scene, rig, pattern, depth_ir, defocus=(cfg.focus_distance_m, cfg.defocus_px_m))
     # A reference image is averaged over many frames when a device is calibrated: less noise.
     return camera_noise(img, cfg, np.random.default_rng(cfg.pattern_seed), rig, noise_scale=0.25)
 
@@ -96,7 +100,7 @@ def _occluded(points_rgb: np.ndarray, rig: Rig, target: str, depth_target: np.nd
         pts, cam = transform_points(rig.T_ir_from_rgb, points_rgb), rig.ir
     else:
         pts, cam = points_rgb, rig.rgb
-    u, v, z = cam.project(pts)
+    u, v, z = cam.project_lens(pts)
     h, w = depth_target.shape
     iu = np.rint(np.nan_to_num(u, nan=-1, posinf=-1, neginf=-1)).astype(int)
     iv = np.rint(np.nan_to_num(v, nan=-1, posinf=-1, neginf=-1)).astype(int)
@@ -138,29 +142,36 @@ def scene_views(scene: Scene, rig: Rig, cfg: SimConfig = SimConfig()) -> SceneVi
 
 
 def simulate_capture(rig: Rig, seed: int, cfg: SimConfig = SimConfig(), scene: Scene | None = None,
-                     reference: np.ndarray | None = None, views: SceneViews | None = None) -> Capture:
+                     reference: np.ndarray | None = None, views: SceneViews | None = None,
+                     described_as: Rig | None = None) -> Capture:
     """Render one capture (RGB, IR on/off, reference, ground truth) of a random room or of ``scene``.
 
     Args:
-        rig: the device; lens distortion is not simulated.
+        rig: the device (its lens distortion is rendered: images and ground truth on the real,
+            distorted pixel grids).
         seed: scene and noise seed.
         scene: render this scene instead of a random one.
         reference: a reference image already rendered for this rig (saves time over many scenes).
         views: :func:`scene_views` of ``scene`` already cast for this rig (saves the ray casting).
+        described_as: the rig the capture says it was taken with, when it is not ``rig`` (a device
+            with calibration errors: it renders as ``rig``, the pipeline is told ``described_as``).
+            The ground truth is then the true scene (z-depths, RGB-frame points) expressed through
+            ``described_as``: disparity = its f·B over the true depth in its rectified frame, so that
+            a disparity error is the depth error a user of that rig file gets.
     """
-    if rig.rgb.has_distortion or rig.ir.has_distortion:
-        raise MonobinoError("simulate: rigs with lens distortion are not supported by the simulator")
     rng = np.random.default_rng(seed + 1_000_003)
     scene = random_scene(seed, cfg.scene) if scene is None else scene
     pattern = make_pattern(rig, cfg.pattern_seed)
     v = scene_views(scene, rig, cfg) if views is None else views
     rgb = np.stack([camera_noise(np.ascontiguousarray(v.rgb_linear[..., c]), cfg, rng, rig) for c in range(3)], -1)
-    dots = render_dots(scene, rig, pattern, np.nan_to_num(v.depth_ir, nan=np.inf))
+    dots = render_dots(scene, rig, pattern, np.nan_to_num(v.depth_ir, nan=np.inf),
+                       defocus=(cfg.focus_distance_m, cfg.defocus_px_m))
     ir_on = camera_noise(np.clip(v.ambient_ir + dots, 0, None) ** cfg.ir_gamma, cfg, rng, rig)
     ir_off = camera_noise(v.ambient_ir ** cfg.ir_gamma, cfg, rng, rig)
     if reference is None:
         reference = render_reference(rig, cfg, pattern)
-    return Capture(rgb, ir_on, reference, rig, ir_off, _ground_truth(v, rig), name=f"scene_{seed:05d}")
+    told = rig if described_as is None else described_as
+    return Capture(rgb, ir_on, reference, told, ir_off, _ground_truth(v, told), name=f"scene_{seed:05d}")
 
 
 def _ground_truth(v: SceneViews, rig: Rig) -> GroundTruth:

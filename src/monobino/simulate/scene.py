@@ -108,11 +108,11 @@ class Rect:
     def intersect(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         n = np.cross(self.e1, self.e2)
         denom = d @ n
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):  # rays parallel to the plane: no hit
             t = ((self.centre - o) @ n) / denom
-        p = o + t[:, None] * d
-        rel = p - self.centre
-        a, b = rel @ self.e1, rel @ self.e2
+            p = o + t[:, None] * d
+            rel = p - self.centre
+            a, b = rel @ self.e1, rel @ self.e2
         if self.disc:
             inside = a * a + b * b <= self.h1 * self.h1
         else:

@@ -14,13 +14,11 @@ from monobino.simulate.sensor import resolution_scale
 
 
 @nb.njit(cache=True)
-def splat(img, u, v, amp, sigma):
-    """Add Gaussian dots of amplitude ``amp`` (N,) and radius ``sigma`` (pixels) at subpixel ``(u, v)``
-    (N,) to ``img`` (H, W) float64, in place."""
+def _splat(img, u, v, amp, sigma):
     h, w = img.shape
-    rad = int(np.ceil(3 * sigma))
-    inv = 1.0 / (2 * sigma * sigma)
     for i in range(len(u)):
+        rad = int(np.ceil(3 * sigma[i]))
+        inv = 1.0 / (2 * sigma[i] * sigma[i])
         cu, cv_ = u[i], v[i]
         iu, iv = int(np.rint(cu)), int(np.rint(cv_))
         for y in range(max(0, iv - rad), min(h, iv + rad + 1)):
@@ -28,6 +26,12 @@ def splat(img, u, v, amp, sigma):
             for x in range(max(0, iu - rad), min(w, iu + rad + 1)):
                 dx = x - cu
                 img[y, x] += amp[i] * np.exp(-(dx * dx + dy * dy) * inv)
+
+
+def splat(img: np.ndarray, u: np.ndarray, v: np.ndarray, amp: np.ndarray, sigma: float | np.ndarray) -> None:
+    """Add Gaussian dots of amplitude ``amp`` (N,) and radius ``sigma`` (pixels; one for all or (N,))
+    at subpixel ``(u, v)`` (N,) to ``img`` (H, W) float64, in place."""
+    _splat(img, u, v, amp, np.broadcast_to(np.asarray(sigma, np.float64), np.shape(u)).copy())
 
 
 def dot_hits(scene: Scene, rig: Rig, pattern: DotPattern) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -49,12 +53,16 @@ def dot_hits(scene: Scene, rig: Rig, pattern: DotPattern) -> tuple[np.ndarray, n
 
 
 def splat_dots(rig: Rig, hits: tuple[np.ndarray, np.ndarray, np.ndarray], depth_view: np.ndarray,
-                view: str = "ir") -> np.ndarray:
+                view: str = "ir", defocus: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
     """The dots as the ``view`` camera ('ir' or 'rgb') sees them, those hidden from it removed
-    (``depth_view``: that camera's z-depth, inf = nothing)."""
+    (``depth_view``: that camera's z-depth, inf = nothing).
+
+    ``defocus`` = (focus distance m, blur px·m): a dot at depth z is blurred by a Gaussian of
+    ``blur · |1/z - 1/focus|`` pixels (at 1280 px width; a thin lens's blur circle grows with the
+    defocus in dioptres) on top of its own size; (0, 0) = everything in focus."""
     p, amp, hit = hits
     cam = rig.ir if view == "ir" else rig.rgb
-    u, v, z = cam.project(transform_points(rig.T_ir_from_rgb, p) if view == "ir" else p)
+    u, v, z = cam.project_lens(transform_points(rig.T_ir_from_rgb, p) if view == "ir" else p)
     h, w = depth_view.shape
     iu, iv = np.rint(np.nan_to_num(u, nan=-1)).astype(int), np.rint(np.nan_to_num(v, nan=-1)).astype(int)
     inside = hit & (z > 0) & (iu >= 0) & (iu < w) & (iv >= 0) & (iv < h)
@@ -62,13 +70,20 @@ def splat_dots(rig: Rig, hits: tuple[np.ndarray, np.ndarray, np.ndarray], depth_
     zi = depth_view[iv[inside], iu[inside]]
     seen[inside] = z[inside] <= zi * 1.01 + 0.002
     img = np.zeros((h, w), np.float64)
-    splat(img, u[seen], v[seen], amp[seen], rig.projector.dot_sigma_px * resolution_scale(rig))
+    sigma = rig.projector.dot_sigma_px * resolution_scale(rig)
+    amp = amp[seen]
+    focus, blur = defocus
+    if focus > 0 and blur > 0:
+        s = np.hypot(sigma, blur * resolution_scale(rig) * np.abs(1.0 / z[seen] - 1.0 / focus))
+        amp, sigma = amp * (sigma / s) ** 2, s  # the dot's light spread, not added
+    splat(img, u[seen], v[seen], amp, sigma)
     return img
 
 
-def render_dots(scene: Scene, rig: Rig, pattern: DotPattern, depth_view: np.ndarray, view: str = "ir") -> np.ndarray:
+def render_dots(scene: Scene, rig: Rig, pattern: DotPattern, depth_view: np.ndarray, view: str = "ir",
+                defocus: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
     """The projector's dots as the ``view`` camera sees them (:func:`dot_hits`, :func:`splat_dots`)."""
-    return splat_dots(rig, dot_hits(scene, rig, pattern), depth_view, view)
+    return splat_dots(rig, dot_hits(scene, rig, pattern), depth_view, view, defocus)
 
 
 def msl_coverage(scene: Scene, rig: Rig, depth_ir_m: np.ndarray, margin_px: int = 0) -> np.ndarray:

@@ -1,0 +1,80 @@
+"""The simulator's realism levels: calibration errors, lens distortion, defocus."""
+
+from dataclasses import replace
+
+import cv2
+import numpy as np
+import yaml
+
+from monobino.cli import main
+from monobino.io.capture import read_capture
+from monobino.rig import load_rig, preset
+from monobino.simulate import plane_scene, simulate_capture
+from monobino.simulate.realism import REALISM, device_rigs
+from monobino.simulate.speckles import render_dots
+from monobino.simulate.pattern import make_pattern
+from monobino.structured_light import msl_depth
+
+
+def test_ideal_is_the_rig_file_and_writes_no_record(tmp_path):
+    nominal = preset("half")
+    true, told = device_rigs(nominal, REALISM["ideal"], 1234)
+    assert true is nominal and told is nominal
+    assert main(["simulate", "--out", str(tmp_path / "s"), "--scenes", "1", "--seed", "5"]) == 0
+    folder = tmp_path / "s" / "scene_00005"
+    assert not (folder / "realism.yaml").exists()
+    ref = simulate_capture(nominal, 5)
+    np.testing.assert_array_equal(read_capture(folder).ir, ref.ir)
+
+
+def test_typical_and_poor_render_a_device_that_differs_from_its_rig_file_by_the_stated_errors(tmp_path):
+    nominal = preset("half")
+    for name in ("typical", "poor"):
+        lv = REALISM[name]
+        assert main(["simulate", "--out", str(tmp_path / name), "--scenes", "1", "--seed", "3", "--realism", name]) == 0
+        folder = tmp_path / name / "scene_00003"
+        told = load_rig(folder / "rig.yaml")
+        record = yaml.safe_load((folder / "realism.yaml").read_text())
+        assert record["level"] == name and record["k1"] == lv.k1
+        from monobino.rig import rig_from_dict
+
+        true = rig_from_dict(record["true_rig"])
+        assert abs(abs(true.rgb.fx / told.rgb.fx - 1) - lv.focal_rel) < 1e-9
+        assert abs(abs(true.ir.cy - told.ir.cy) - lv.principal_px * 0.5) < 1e-9  # 640 px: half the 1280 px size
+        assert abs(abs(true.reference_distance_m - told.reference_distance_m) - lv.z_ref_mm / 1000) < 1e-9
+        assert abs(true.reference_tilt_deg - lv.tilt_deg) < 1e-6 and told.reference_tilt_deg == 0
+        assert abs(abs(true.msl_baseline_m - told.msl_baseline_m) - lv.projector_mm / 1000) < 1e-9
+        dR = true.T_ir_from_rgb[:3, :3] @ told.T_ir_from_rgb[:3, :3].T
+        assert abs(np.degrees(np.linalg.norm(cv2.Rodrigues(dR)[0])) - lv.rotation_deg) < 1e-6
+        assert true.rgb.dist[0] == lv.k1 and abs(told.rgb.dist[0] / lv.k1 - 1) <= lv.k1_error_rel + 1e-12
+        assert nominal.rgb.fx == told.rgb.fx  # the rig file is the design, its lenses as calibrated
+
+
+def test_rendered_lens_distortion_agrees_with_the_pipelines_undistortion():
+    base = preset("half")
+    rig = replace(base, rgb=replace(base.rgb, dist=(-0.1, 0.0, 0.0, 0.0, 0.0)),
+                  ir=replace(base.ir, dist=(-0.1, 0.0, 0.0, 0.0, 0.0)))
+    cap = simulate_capture(rig, 1, scene=plane_scene(1.5))
+    # The ground truth of a distorted pixel is where its undistorted ray meets the wall z = 1.5.
+    z = cap.gt.depth_m
+    assert np.nanmax(np.abs(z - 1.5)) < 1e-6
+    # Structured light undistorts the IR image and the reference: the wall comes back flat and dense.
+    res = msl_depth(cap.ir, cap.reference, rig)
+    ideal = msl_depth(*(lambda c: (c.ir, c.reference))(simulate_capture(base, 1, scene=plane_scene(1.5))), base)
+    assert res.density > ideal.density - 0.05
+    assert np.median(np.abs(res.depth_m[res.valid] - 1.5)) < 0.005
+    # The distortion is really rendered: the same wall without it differs.
+    assert np.mean(np.abs(cap.ir - simulate_capture(base, 1, scene=plane_scene(1.5)).ir)) > 0.005
+
+
+def test_defocus_spreads_a_dot_without_adding_light():
+    rig = preset("half")
+    pattern = make_pattern(rig, 1234)
+    wall = plane_scene(3.0)
+    depth = np.full((rig.ir.height, rig.ir.width), 3.0)
+    sharp = render_dots(wall, rig, pattern, depth)
+    blurred = render_dots(wall, rig, pattern, depth, defocus=(0.8, 3.0))
+    in_focus = render_dots(wall, rig, pattern, depth, defocus=(3.0, 3.0))
+    np.testing.assert_allclose(in_focus, sharp)
+    assert abs(blurred.sum() / sharp.sum() - 1) < 0.02
+    assert blurred.max() < 0.6 * sharp.max()
