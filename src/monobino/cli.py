@@ -1,4 +1,5 @@
-"""The ``monobino`` command line: demo, run, simulate, evaluate, train, modify, spacetime, calibrate, rig, view."""
+"""The ``monobino`` command line: demo, run, simulate, evaluate, train, modify, spacetime, calibrate, capture,
+rig, view."""
 
 from __future__ import annotations
 
@@ -157,6 +158,27 @@ class CalibrateArgs:
     """Output folder (replaced atomically): rig.yaml, reference.png, calibration.json."""
     board: BoardConfig = field(default_factory=BoardConfig)
     """The printed checkerboard."""
+
+
+@dataclass(frozen=True)
+class CaptureArgs:
+    """Capture folders from a device: an Intel RealSense D4xx (its RGB camera, one IR camera, its
+    emitter on and off; needs the [realsense] extra)."""
+
+    device: tyro.conf.Positional[Literal["realsense"]]
+    """The device kind."""
+    out: Path
+    """Folder that receives OUT/frame_NNNN capture folders."""
+    frames: int = 1
+    """How many frames."""
+    calibration: Path | None = None
+    """A ``monobino calibrate`` output for this device (rig.yaml, reference.png): the emitter's pose
+    and the reference image. Without it the frames get device.yaml (the cameras only), for calibration."""
+    width: int = 640
+    height: int = 480
+    fps: int = 30
+    ir_index: int = 2
+    """Which IR camera: 2 (on a D4xx the right one, right of the RGB camera) or 1."""
 
 
 @dataclass(frozen=True)
@@ -403,6 +425,19 @@ def cmd_calibrate(args: CalibrateArgs) -> None:
           f"{rig.reference_tilt_deg:.2f} deg; wrote {args.out}")
 
 
+def cmd_capture(args: CaptureArgs) -> None:
+    from monobino.io.realsense import RealSenseSource, capture
+
+    if args.frames < 1:
+        raise MonobinoError(f"--frames: must be >= 1, got {args.frames}")
+    if args.ir_index not in (1, 2):
+        raise MonobinoError(f"--ir-index: 1 or 2, got {args.ir_index}")
+    written = capture(RealSenseSource(args.width, args.height, args.fps, args.ir_index), args.out, args.frames,
+                      args.calibration)
+    kind = "capture folders" if args.calibration else "frames for calibration (device.yaml: the cameras)"
+    print(f"{len(written)} {kind} in {args.out}")
+
+
 def cmd_rig(args: RigArgs) -> None:
     from monobino.rig import TEMPLATE, load_rig, preset, rig_to_dict
 
@@ -428,6 +463,7 @@ COMMANDS = {
     "modify": (ModifyArgs, cmd_modify),
     "spacetime": (SpacetimeArgs, cmd_spacetime),
     "calibrate": (CalibrateArgs, cmd_calibrate),
+    "capture": (CaptureArgs, cmd_capture),
     "rig": (RigArgs, cmd_rig),
     "view": (ViewArgs, cmd_view),
 }

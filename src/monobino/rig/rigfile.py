@@ -155,12 +155,14 @@ def rig_from_dict(d: Any, source: str = "rig") -> Rig:
     return rig
 
 
+def camera_to_dict(c: PinholeCamera) -> dict:
+    """A camera's entry of the rig file."""
+    return {"fx": float(c.fx), "fy": float(c.fy), "cx": float(c.cx), "cy": float(c.cy), "dist": [float(x) for x in c.dist]}
+
+
 def rig_to_dict(rig: Rig) -> dict:
     """The rig file's mapping for ``rig`` (inverse of :func:`rig_from_dict`)."""
-
-    def cam(c: PinholeCamera) -> dict:
-        return {"fx": c.fx, "fy": c.fy, "cx": c.cx, "cy": c.cy, "dist": [float(x) for x in c.dist]}
-
+    cam = camera_to_dict
     proj = asdict(rig.projector)
     proj["tiles"] = list(proj["tiles"])
     return {
