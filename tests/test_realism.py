@@ -78,3 +78,31 @@ def test_defocus_spreads_a_dot_without_adding_light():
     np.testing.assert_allclose(in_focus, sharp)
     assert abs(blurred.sum() / sharp.sum() - 1) < 0.02
     assert blurred.max() < 0.6 * sharp.max()
+
+
+def test_dots_follow_the_surface_they_land_on():
+    """A DOE dot is a cone of fixed angle: round near the image centre on a wall facing the device,
+    stretched where the surface slants (the projector and the camera see it from 63 mm apart) and,
+    as any fixed-angle spot, radially towards the image borders."""
+    from monobino.simulate.speckles import _footprints, dot_hits, splat_dots
+
+    rig = preset("half")
+    pattern = make_pattern(rig, 1234)
+    sigma = rig.projector.dot_sigma_px * rig.ir.width / 1280
+    slanted = (np.sin(np.radians(65)), 0.0, -np.cos(np.radians(65)))
+    for normal in ((0.0, 0.0, -1.0), slanted):
+        hits = dot_hits(plane_scene(1.2, normal), rig, pattern)
+        u, v, _ = rig.ir.project_lens(hits[0] @ rig.T_ir_from_rgb[:3, :3].T + rig.T_ir_from_rgb[:3, 3])
+        centre = hits[2] & (np.abs(u - rig.ir.cx) < 40) & (np.abs(v - rig.ir.cy) < 40)
+        edge = hits[2] & (np.abs(u - rig.ir.cx) > 250) & (np.abs(v - rig.ir.cy) < 40)
+        c_centre = _footprints(rig, hits, centre, rig.ir, rig.T_ir_from_rgb, sigma)
+        ratio = np.median(c_centre[:, 0] / c_centre[:, 2])  # along x (the slant's direction) over along y
+        if normal == slanted:
+            assert abs(ratio - 1) > 0.05, ratio
+        else:
+            assert abs(ratio - 1) < 0.01 and abs(np.median(c_centre[:, 2]) / sigma**2 - 1) < 0.02, ratio
+            c_edge = _footprints(rig, hits, edge, rig.ir, rig.T_ir_from_rgb, sigma)
+            assert np.median(c_edge[:, 0] / c_edge[:, 2]) > 1.1  # radially stretched at the border
+        depth = np.full((rig.ir.height, rig.ir.width), np.inf)
+        img_round, img_slant = splat_dots(rig, hits, depth), splat_dots(rig, hits, depth, slant=True)
+        assert abs(img_slant.sum() / img_round.sum() - 1) < 0.1

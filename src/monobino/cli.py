@@ -290,7 +290,8 @@ def cmd_simulate(args: SimulateArgs) -> None:
 
     level = REALISM[args.realism]
     true_rig, told = device_rigs(rig, level, cfg.pattern_seed)  # one device: its errors do not change per scene
-    cfg = replace(cfg, focus_distance_m=level.focus_distance_m, defocus_px_m=level.defocus_px_m)
+    cfg = replace(cfg, focus_distance_m=level.focus_distance_m, defocus_px_m=level.defocus_px_m,
+                  dot_slant=level.dot_slant)
     if args.calibration_views:
         from monobino.simulate.calibration import render_calibration_set
 

@@ -6,7 +6,8 @@ rig its calibration measured.
 below (each error drawn with a random sign from the device seed, the same for every scene of a
 dataset, as one device's calibration is), with lens distortion rendered (and in the rig file, to
 the calibration's accuracy), the reference wall off its nominal distance and tilted, and the dots
-blurred by defocus away from the IR lens's focus distance. A capture records its level and the true
+blurred by defocus away from the IR lens's focus distance and drawn as their footprints on slanted
+surfaces. A capture records its level and the true
 rig in ``realism.yaml``.
 """
 
@@ -46,16 +47,18 @@ class Realism:
     """IR lens focus distance (0 = all in focus)."""
     defocus_px_m: float = 0.0
     """Dot blur per dioptre of defocus, pixels (sigma)."""
+    dot_slant: bool = False
+    """Dots drawn as their footprints on slanted surfaces (ellipses)."""
 
 
 REALISM = {
     "ideal": Realism(),
     "typical": Realism(focal_rel=0.002, principal_px=1.0, baseline_mm=0.2, rotation_deg=0.03, projector_mm=0.2,
                        z_ref_mm=2.0, tilt_deg=0.5, k1=-0.05, k1_error_rel=0.02, focus_distance_m=1.0,
-                       defocus_px_m=1.0),
+                       defocus_px_m=1.0, dot_slant=True),
     "poor": Realism(focal_rel=0.01, principal_px=4.0, baseline_mm=1.0, rotation_deg=0.15, projector_mm=1.0,
                     z_ref_mm=10.0, tilt_deg=2.0, k1=-0.15, k1_error_rel=0.1, focus_distance_m=0.8,
-                    defocus_px_m=3.0),
+                    defocus_px_m=3.0, dot_slant=True),
 }
 """The levels of ``monobino simulate --realism``."""
 

@@ -40,6 +40,9 @@ class SimConfig:
     defocus_px_m: float = 0.0
     """Dot blur (Gaussian sigma, pixels at 1280 px width) per dioptre of defocus: a dot at z gets
     ``defocus_px_m · |1/z - 1/focus_distance_m|`` on top of its own size."""
+    dot_slant: bool = False
+    """Draw each dot as the ellipse its footprint on the surface makes (foreshortened by the slant)
+    instead of a round spot of one size."""
 
 
 def _shade(scene: Scene, p: np.ndarray, normal: np.ndarray) -> np.ndarray:
@@ -82,7 +85,8 @@ def render_reference(rig: Rig, cfg: SimConfig = SimConfig(), pattern: DotPattern
     scene = Scene([wall], ambient=1.0)
     t_ir, *_ = _cast(scene, rig, "ir")
     depth_ir = t_ir.reshape(rig.ir.height, rig.ir.width)
-    img = cfg.reference_ambient + render_dots(scene, rig, pattern, depth_ir, defocus=(cfg.focus_distance_m, cfg.defocus_px_m))
+    img = cfg.reference_ambient + render_dots(scene, rig, pattern, depth_ir, defocus=(cfg.focus_distance_m, cfg.defocus_px_m),
+                                                  slant=cfg.dot_slant)
     # A reference image is averaged over many frames when a device is calibrated: less noise.
     return camera_noise(img, cfg, np.random.default_rng(cfg.pattern_seed), rig, noise_scale=0.25)
 
@@ -165,7 +169,7 @@ def simulate_capture(rig: Rig, seed: int, cfg: SimConfig = SimConfig(), scene: S
     v = scene_views(scene, rig, cfg) if views is None else views
     rgb = np.stack([camera_noise(np.ascontiguousarray(v.rgb_linear[..., c]), cfg, rng, rig) for c in range(3)], -1)
     dots = render_dots(scene, rig, pattern, np.nan_to_num(v.depth_ir, nan=np.inf),
-                       defocus=(cfg.focus_distance_m, cfg.defocus_px_m))
+                       defocus=(cfg.focus_distance_m, cfg.defocus_px_m), slant=cfg.dot_slant)
     ir_on = camera_noise(np.clip(v.ambient_ir + dots, 0, None) ** cfg.ir_gamma, cfg, rng, rig)
     ir_off = camera_noise(v.ambient_ir ** cfg.ir_gamma, cfg, rng, rig)
     if reference is None:
