@@ -259,3 +259,16 @@ def test_init_weights_start_a_run_from_a_model_file(tmp_path, tiny_capture_dir):
     save_model(tmp_path / "psmnet.pt", build_model(PSMNET_PRESETS["tiny"]))
     with pytest.raises(MonobinoError, match="holds another network"):
         train(dataclasses.replace(cfg, out=tmp_path / "run2", init_weights=tmp_path / "psmnet.pt"), progress=False)
+
+
+def test_data_workers_start_cleanly_after_the_trainer_used_openmp(tiny_capture_dir, tmp_path):
+    """A worker forked from a process that already ran OpenMP threads is killed by libgomp when it
+    runs its own (structured light, SGBM in the worker): workers start from a fork server."""
+    from monobino.stereo import guided_sgm_disparity
+
+    rng = np.random.default_rng(0)
+    guided_sgm_disparity(rng.random((20, 40)).astype(np.float32), rng.random((20, 40)).astype(np.float32), 8)
+    cfg = dataclasses.replace(TRAIN_PRESETS["raft-tiny"], out=tmp_path / "run", data=(str(tiny_capture_dir.parent),),
+                              steps=2, log_every=1, augment=STILL, threads=2, device="cpu", workers=1)
+    train(cfg, progress=False)
+    assert len(_log(tmp_path / "run" / "log.csv")) == 2

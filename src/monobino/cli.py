@@ -175,8 +175,11 @@ class CaptureArgs:
     """A ``monobino calibrate`` output for this device (rig.yaml, reference.png): the emitter's pose
     and the reference image. Without it the frames get device.yaml (the cameras only), for calibration."""
     width: int = 640
+    """Width of both streams, pixels."""
     height: int = 480
+    """Height of both streams, pixels."""
     fps: int = 30
+    """Frame rate of both streams."""
     ir_index: int = 2
     """Which IR camera: 2 (on a D4xx the right one, right of the RGB camera) or 1."""
 

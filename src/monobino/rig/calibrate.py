@@ -19,7 +19,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
 
 from monobino.errors import MonobinoError
 from monobino.rig.camera import PinholeCamera
@@ -230,6 +229,8 @@ def projector_centre(speckles: list[np.ndarray], planes: list[tuple[np.ndarray, 
             raise MonobinoError(f"calibrate: {names[k]}: the speckles could not be matched against {names[0]} "
                                 f"({len(p)} patches); is the projector on in speckle.png?")
         data.append((k, p, s))
+
+    from scipy.optimize import least_squares
 
     def residual(c):
         return np.concatenate([(_predicted(c, K, p, planes[0], planes[k]) - p - s).ravel() for k, p, s in data])

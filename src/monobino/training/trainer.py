@@ -136,8 +136,11 @@ def _data(cfg: TrainConfig, rank: int, step: int):
     sources = [open_source(s, stream_seed, cache) for s in cfg.data]
     dataset = StereoTrainingSet(sources, cfg.mix, cfg.hints, cfg.augment, stream_seed,
                                 start=getattr(cfg.network, "start", "zero") == "classical")
+    # Workers start from a fresh server process, not by fork: a process that already ran OpenMP
+    # (torch's and numba's threads) cannot fork safely, and libgomp kills such a child.
     return iter(DataLoader(dataset, batch_size=cfg.batch_size, num_workers=cfg.workers,
-                           persistent_workers=cfg.workers > 0))
+                           persistent_workers=cfg.workers > 0,
+                           multiprocessing_context="forkserver" if cfg.workers > 0 else None))
 
 
 def _save_checkpoint(state: TrainState, cfg: TrainConfig, path: Path, seconds: float) -> None:
