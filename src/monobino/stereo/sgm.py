@@ -13,7 +13,7 @@ Images above ``GuidedSGMConfig.coarse_above_px`` (640×480 and larger) are match
 as tSGM does: the whole range at half size (recursively), then at full size each pixel searches only
 :data:`BAND` disparities, from twice the smallest to twice the largest coarse answer around it, and
 keeps an answer only where the coarse level had one. At 1280×960 with 208 disparities that is
-~0.55 s instead of 1.1 s and 0.02 GB of path sums instead of 0.5 GB. Chosen on simulated rooms of
+~0.55 s instead of 1.1 s and 0.04 GB of path sums instead of 0.5 GB. Chosen on simulated rooms of
 the training seeds (1000–1007): fewer wrong answers (11% of the pixels instead of 20% at
 1280×960, 13% instead of 20% at 640×480) and a better filled result (Bad2 52.8 vs 55.4% and 46.9 vs
 50.1%, projector on and off together).
@@ -358,9 +358,9 @@ def _p2_maps(grey, p1, p2, edge_scale):
 def _band_step(cost, lo, y, x, ys, xs, p2, p1, buf, p, sp, sc, tot):
     """:func:`_step` between bands, pixel (y, x) from its previous pixel (ys, xs), whose path vector
     is ``buf[p, sp, xs]`` and whose band starts lo[ys, xs]: this pixel's vector goes to
-    ``buf[p, sc, x]`` and is added to ``tot``. Path vectors are padded (3K + 3): the band at K + 1 .. 2K, :data:`_OUT_OF_BAND`
-    around it (written once), so that any shift of the bands is read without branches; K is the
-    constant :data:`BAND`, which lets the compiler keep a band in one register."""
+    ``buf[p, sc, x]`` and is added to ``tot``. Path vectors are padded (3K + 3): the band at
+    K + 1 .. 2K, :data:`_OUT_OF_BAND` around it (written once), so that any shift of the bands is
+    read without branches; K is the constant :data:`BAND`, which lets the compiler unroll the band."""
     nk = BAND
     m = buf[p, sp, xs, nk + 1]
     for k in range(nk + 2, 2 * nk + 1):
