@@ -57,6 +57,17 @@ def test_calibration_recovers_the_rendered_rig(calibration_dir, true_rig):
     np.testing.assert_array_equal(reference, read_image(calibration_dir / "walls" / "wall_0" / "speckle.png", grey=True))
 
 
+def test_several_speckle_images_of_a_wall_are_averaged(tmp_path, calibration_dir):
+    folder = _copy(calibration_dir, tmp_path / "avg")
+    wall = folder / "walls" / "wall_0"
+    one = read_image(wall / "speckle.png", grey=True)
+    (wall / "speckle.png").rename(wall / "speckle_00.png")
+    write_image(wall / "speckle_01.png", np.clip(one + 2 / 255, 0, 1))
+    _, reference, report = calibrate_folder(folder, BoardConfig())
+    assert report.walls["wall_0"]["speckle_images"] == 2
+    np.testing.assert_allclose(reference, np.clip(one + 1 / 255, 0, 1), atol=1.01 / 255)
+
+
 def test_calibrate_command_writes_a_rig_that_measures_depth(tmp_path, calibration_dir, true_rig):
     from monobino.simulate import plane_scene, simulate_capture
     from monobino.structured_light import msl_depth

@@ -254,7 +254,8 @@ def calibrate_folder(folder: Path, board: BoardConfig) -> tuple[Rig, np.ndarray,
     """A rig and its reference image from a calibration folder (layout: :mod:`monobino.simulate.calibration`).
 
     Returns:
-        The rig, the reference image ((H, W) float32, the first wall's speckle image) and the report.
+        The rig, the reference image ((H, W) float32, the first wall's speckle image, or the mean of
+        its several: a reference averaged over frames has less noise) and the report.
     """
     from monobino.io.images import read_image
 
@@ -282,17 +283,18 @@ def calibrate_folder(folder: Path, board: BoardConfig) -> tuple[Rig, np.ndarray,
                             "at different distances are needed, the first being the reference wall")
     planes, speckles = [], []
     for d in wall_dirs:
-        for f in ("board.png", "speckle.png"):
-            if not (d / f).exists():
-                raise MonobinoError(f"{d / f}: missing")
+        shots = sorted(d.glob("speckle*.png"))  # speckle.png, or several (speckle_00.png, ...): averaged
+        if not (d / "board.png").exists() or not shots:
+            raise MonobinoError(f"{d / ('board.png' if shots else 'speckle.png')}: missing")
         n, z, rms = wall_plane(np.rint(255 * read_image(d / "board.png", grey=True)).astype(np.uint8), ir, board, str(d))
         report.walls[d.name] = {"distance_m": round(z, 5), "tilt_deg": round(float(np.degrees(np.arccos(n[2]))), 3),
-                                "pnp_rms_px": round(rms, 4)}
+                                "pnp_rms_px": round(rms, 4), "speckle_images": len(shots)}
         planes.append((n, n[2] * z))
-        speckles.append(read_image(d / "speckle.png", grey=True))
-        if speckles[-1].shape != (ir.height, ir.width):
-            raise MonobinoError(f"{d / 'speckle.png'}: {speckles[-1].shape[1]}x{speckles[-1].shape[0]}, the cameras "
-                                f"are {ir.width}x{ir.height}")
+        images = [read_image(p, grey=True) for p in shots]
+        for p, img in zip(shots, images):
+            if img.shape != (ir.height, ir.width):
+                raise MonobinoError(f"{p}: {img.shape[1]}x{img.shape[0]}, the cameras are {ir.width}x{ir.height}")
+        speckles.append(np.mean(images, axis=0).astype(np.float32))
     c = projector_centre(speckles, planes, ir, [d.name for d in wall_dirs], report)
     T_projector_from_ir = np.eye(4)
     T_projector_from_ir[:3, 3] = -c  # the projector's axes taken parallel to the IR camera's
