@@ -95,7 +95,8 @@ def render_calibration_set(rig: Rig, out: str | Path, views: int = 12, walls: tu
         out: the folder.
         views: checkerboard poses seen by both cameras.
         walls: distances of the walls along the IR axis, metres; the first is the reference wall.
-        wall_tilts_deg: per wall, rotations about the IR camera's x and y axes, degrees.
+        wall_tilts_deg: per wall, rotations about the IR camera's x and y axes, degrees (walls beyond
+            the list: none).
         board: the printed board.
         seed: poses and noise.
         cfg: sensor noise and blur.
@@ -118,7 +119,8 @@ def render_calibration_set(rig: Rig, out: str | Path, views: int = 12, walls: tu
         write_image(out / "stereo" / f"rgb_{k:02d}.png", np.repeat(rgb[..., None], 3, -1))
         write_image(out / "stereo" / f"ir_{k:02d}.png", ir)
         k += 1
-    for w, (z, tilt) in enumerate(zip(walls, wall_tilts_deg)):
+    tilts = list(wall_tilts_deg) + [(0.0, 0.0)] * max(0, len(walls) - len(wall_tilts_deg))  # untilted by default
+    for w, (z, tilt) in enumerate(zip(walls, tilts)):
         n = cv2.Rodrigues(np.deg2rad([tilt[0], tilt[1], 0.0]))[0] @ np.array([0.0, 0.0, 1.0])
         wall_rig = replace(rig, reference_distance_m=float(z), reference_normal=n)
         # The board flat on the wall, its centre on the IR axis.
