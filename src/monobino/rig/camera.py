@@ -86,20 +86,28 @@ class PinholeCamera:
             v = self.fy * points[..., 1] / z + self.cy
         return u, v, z
 
-    def lens_rays(self) -> np.ndarray:
-        """Rays through every pixel centre of the real, distorted image (:meth:`pixel_rays` when the
-        camera has no distortion).
+    def lens_rays(self, supersample: int = 1) -> np.ndarray:
+        """Rays through the real, distorted image: through every pixel centre, or through
+        ``supersample``² points spread evenly over each pixel (:meth:`pixel_rays` when the camera has
+        no distortion and ``supersample`` is 1).
 
         Returns:
-            (H, W, 3) float64 directions with z = 1, camera frame.
+            (H·s, W·s, 3) float64 directions with z = 1, camera frame; row y·s + j, column x·s + i is
+            sub-point (i, j) of pixel (x, y).
         """
-        if not self.has_distortion:
+        if not self.has_distortion and supersample == 1:
             return self.pixel_rays()
-        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
-        pts = np.stack([u.ravel(), v.ravel()], -1)[:, None]
-        xy = cv2.undistortPointsIter(pts, self.K, self.D, None, None,
-                                     (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-12)).reshape(-1, 2)
-        return np.column_stack([xy, np.ones(len(xy))]).reshape(self.height, self.width, 3)
+        off = (np.arange(supersample) + 0.5) / supersample - 0.5
+        u = (np.arange(self.width)[:, None] + off[None, :]).reshape(-1)
+        v = (np.arange(self.height)[:, None] + off[None, :]).reshape(-1)
+        uu, vv = np.meshgrid(u, v)
+        if self.has_distortion:
+            pts = np.stack([uu.ravel(), vv.ravel()], -1)[:, None]
+            xy = cv2.undistortPointsIter(pts, self.K, self.D, None, None,
+                                         (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-12)).reshape(-1, 2)
+        else:
+            xy = np.column_stack([(uu.ravel() - self.cx) / self.fx, (vv.ravel() - self.cy) / self.fy])
+        return np.column_stack([xy, np.ones(len(xy))]).reshape(len(v), len(u), 3)
 
     def project_lens(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`project` through the lens: pixel positions in the real, distorted image."""

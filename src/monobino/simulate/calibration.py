@@ -23,28 +23,11 @@ from monobino.simulate.render import SimConfig, render_reference
 from monobino.simulate.sensor import camera_noise
 
 
-def _rays(cam: PinholeCamera, supersample: int) -> np.ndarray:
-    """(H·W·s², 3) rays (z = 1) through ``supersample``² sub-pixel points of every pixel, with the
-    camera's lens distortion (a distorted pixel position → its undistorted ray)."""
-    s = supersample
-    off = (np.arange(s) + 0.5) / s - 0.5
-    u = (np.arange(cam.width)[:, None] + off[None, :]).reshape(-1)
-    v = (np.arange(cam.height)[:, None] + off[None, :]).reshape(-1)
-    uu, vv = np.meshgrid(u, v)
-    pts = np.stack([uu.ravel(), vv.ravel()], -1)
-    if cam.has_distortion:
-        xy = cv2.undistortPointsIter(pts[:, None].astype(np.float64), cam.K, cam.D, None, None,
-                                     (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)).reshape(-1, 2)
-    else:
-        xy = np.column_stack([(pts[:, 0] - cam.cx) / cam.fx, (pts[:, 1] - cam.cy) / cam.fy])
-    return np.column_stack([xy, np.ones(len(xy))])
-
-
 def render_board(cam: PinholeCamera, T_cam_from_board: np.ndarray, board: BoardConfig, white: float, black: float,
                  background: float, supersample: int = 3) -> np.ndarray:
     """The board as ``cam`` sees it (no noise): (H, W) float32; a white margin of one square
     around the squares, ``background`` beyond."""
-    rays = _rays(cam, supersample)
+    rays = cam.lens_rays(supersample).reshape(-1, 3)
     R, t = T_cam_from_board[:3, :3], T_cam_from_board[:3, 3]
     n = R[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -73,7 +73,8 @@ def _footprints(rig: Rig, hits, seen: np.ndarray, cam, to_cam: np.ndarray | None
     """(N, 3) image covariances (c11, c12, c22) of the seen dots, pixels²: a dot is a cone of fixed
     angular size from the projector; its image follows from where the neighbouring rays meet the
     dot's tangent plane and where the camera sees those points (the Jacobian of projector angle →
-    pixel). On a wall facing both it is ``sigma_px`` in every direction."""
+    pixel). On a wall facing the device it is ``sigma_px`` in every direction near the image centre
+    and, as any fixed-angle spot, stretched radially towards the borders."""
     p, _, _, normal, dn = (h[seen] for h in hits)
     origin = (rig.T_rgb_from_ir @ rig.T_ir_from_projector)[:3, 3]
     helper = np.where(np.abs(dn[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
