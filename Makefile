@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test bench clean
+.PHONY: install demo test bench gpu-wheels clean
 
 install: $(STAMP)
 
@@ -25,6 +25,12 @@ bench: install
 	$(BIN)/python benchmarks/msl_density.py
 	$(BIN)/python benchmarks/network_speed.py
 	$(BIN)/python benchmarks/pipeline_speed.py
+
+# Wheels of the packages the GPU machine's image lacks (Python 3.12), for scripts/train_gpu.sh.
+gpu-wheels: install
+	$(BIN)/pip download --quiet --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
+		--platform manylinux2014_x86_64 -d .whl \
+		$$(grep -iE '^(tyro|docstring.parser|typeguard)==' requirements.lock)
 
 clean:
 	rm -rf $(VENV) demo_output .pytest_cache

@@ -23,7 +23,7 @@ from monobino.rig import preset, rectification
 from monobino.simulate import simulate_capture
 from monobino.stereo.networks import network_disparity
 from monobino.stereo.networks.checkpoint import model_from_checkpoint, read_checkpoint
-from monobino.stereo.start import classical_start
+from monobino.stereo.start import network_start
 from monobino.training.procedural import ProceduralConfig, procedural_pair
 
 
@@ -59,9 +59,7 @@ def main() -> None:
     with torch.no_grad():
         for k, (left, right, gt, dense, nd) in enumerate(_pairs(args.procedural, args.rooms)):
             hints = sample_hints(dense, cfg.hint_fraction, k) if dense is not None and guided else None
-            start = start_valid = None
-            if getattr(model.config, "start", "zero") == "classical":
-                start, start_valid = classical_start(rgb_to_grey(left), right, nd, dense)
+            start, start_valid = network_start(model.config, rgb_to_grey(left), right, nd, dense, hints)
             for n in args.iters:
                 model.config = dataclasses.replace(model.config, test_iters=n)
                 sums[n].add(network_disparity(model, left, right, hints, "cpu", start, start_valid), gt)

@@ -208,6 +208,57 @@ def test_a_classical_start_is_where_the_updates_begin():
         assert torch.allclose(model(left, right)[-1], torch.zeros_like(out))  # no start: zero
 
 
+def test_the_start_gate_weighs_the_correction_per_measured_and_filled_pixel():
+    import dataclasses
+
+    from monobino.stereo.networks.raft import GATE_SCALE
+
+    model = build_model(dataclasses.replace(PRESETS["raft"]["tiny"], start="classical", start_gate=True)).eval()
+    torch.manual_seed(0)
+    left, right = torch.rand(1, 3, 32, 64), torch.rand(1, 3, 32, 64)
+    start = torch.rand(1, 1, 32, 64) * 20
+    valid = torch.zeros(1, 1, 32, 64)
+    valid[..., :, :37] = 1  # measured on the left, filled on the right (not on the coarse grid's lines)
+    with torch.no_grad():
+        ungated = dataclasses.replace(model.config, start_gate=False)
+        reference = build_model(ungated).eval()
+        reference.load_state_dict({k: v for k, v in model.state_dict().items() if not k.startswith("start_gate_")})
+        plain = reference(left, right, start=start, start_valid=valid)[-1]
+        assert (plain - start).abs().max() > 1e-3  # an untrained network does correct its start
+        head = model.start_gate_head
+        head.weight.zero_()
+        head.bias.copy_(torch.tensor([-30.0, 30.0]) / GATE_SCALE)  # measured: closed; filled: open
+        out = model(left, right, start=start, start_valid=valid)[-1]
+        m = valid.bool()
+        torch.testing.assert_close(out[m], start[m], atol=1e-5, rtol=0)  # a closed gate keeps the start
+        torch.testing.assert_close(out[~m], plain[~m], atol=1e-4, rtol=0)  # an open one passes the correction
+        head.bias.copy_(torch.tensor([0.0, 0.0]))  # half open: half the correction
+        half = model(left, right, start=start, start_valid=valid)[-1]
+        torch.testing.assert_close(half, start + 0.5 * (plain - start), atol=1e-4, rtol=0)
+
+
+def test_a_guided_sgm_start_fills_the_structured_lights_holes_with_sgm():
+    import cv2
+
+    from monobino.stereo.sgm import guided_sgm_disparity
+    from monobino.stereo.start import classical_start
+
+    rng = np.random.default_rng(1)
+    left = cv2.GaussianBlur(rng.random((48, 160)).astype(np.float32), (0, 0), 1.0)
+    right = np.roll(left, -6, axis=1)
+    dense = np.full(left.shape, np.nan, np.float32)
+    dense[:, 60:100] = 6.25  # structured light answers on a band only (a quarter of the pixels)
+    start, valid = classical_start(left, right, 32, dense, matcher="guided-sgm")
+    sgm = guided_sgm_disparity(left, right, 32)
+    np.testing.assert_array_equal(start[:, 60:100], dense[:, 60:100])  # d'_m wherever it answers
+    outside = np.isfinite(sgm) & ~np.isfinite(dense)
+    np.testing.assert_array_equal(start[outside], sgm[outside])  # SGM elsewhere
+    np.testing.assert_array_equal(valid, np.isfinite(dense) | np.isfinite(sgm))
+    assert np.isfinite(start).all() and np.median(np.abs(start[:, 40:] - 6)) < 0.3
+    with pytest.raises(ValueError, match="start matcher"):
+        classical_start(left, right, 32, matcher="bm")
+
+
 def test_the_classical_start_uses_structured_light_where_it_answers():
     from monobino.stereo.start import classical_start
 

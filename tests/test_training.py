@@ -137,6 +137,16 @@ def test_training_resumes_from_its_checkpoint(tiny_capture_dir, tmp_path):
         train(dataclasses.replace(cfg, lr=1.0), progress=False)
 
 
+def test_a_time_limit_stops_a_run_that_resumes_later(tiny_capture_dir, tmp_path):
+    cfg = dataclasses.replace(TRAIN_PRESETS["raft-tiny"], out=tmp_path / "run", data=(str(tiny_capture_dir.parent),),
+                              steps=5, log_every=1, augment=STILL, threads=1, device="cpu", max_minutes=1e-6)
+    model = train(cfg, progress=False)
+    assert read_checkpoint(tmp_path / "run" / "checkpoint.pt")["step"] == 1 and read_checkpoint(model)["steps"] == 1
+    train(dataclasses.replace(cfg, max_minutes=0.0), progress=False)  # the limit is not part of the run's identity
+    assert read_checkpoint(tmp_path / "run" / "checkpoint.pt")["step"] == 5
+    assert [r["step"] for r in _log(tmp_path / "run" / "log.csv")] == ["1", "2", "3", "4", "5"]
+
+
 def test_ddp_with_two_cpu_processes(tiny_capture_dir, tmp_path):
     torchrun = Path(sys.executable).with_name("torchrun")
     cmd = [str(torchrun), "--standalone", "--nproc_per_node", "2", "-m", "monobino.cli", "train", "raft-tiny",
@@ -148,6 +158,11 @@ def test_ddp_with_two_cpu_processes(tiny_capture_dir, tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert read_checkpoint(tmp_path / "ddp" / "checkpoint.pt")["step"] == 6
     assert [r["step"] for r in _log(tmp_path / "ddp" / "log.csv")] == ["3", "6"]
+    # A time limit stops every process at the same step (one would otherwise wait for the other).
+    cmd[cmd.index("--steps") + 1] = "12"
+    proc = subprocess.run(cmd + ["--max-minutes", "1e-6"], capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert read_checkpoint(tmp_path / "ddp" / "checkpoint.pt")["step"] == 7
     assert load_model(tmp_path / "ddp" / "model.pt") is not None
 
 
@@ -249,13 +264,18 @@ def test_init_weights_start_a_run_from_a_model_file(tmp_path, tiny_capture_dir):
     save_model(tmp_path / "zero_start.pt", source)
     cfg = dataclasses.replace(TRAIN_PRESETS["raft-tiny"], out=tmp_path / "run", data=(str(tiny_capture_dir.parent),),
                               steps=1, augment=STILL, threads=1, device="cpu", lr=1e-9,
-                              network=dataclasses.replace(RAFT_PRESETS["tiny"], start="classical"),
+                              network=dataclasses.replace(RAFT_PRESETS["tiny"], start="classical",
+                                                          start_matcher="guided-sgm", start_gate=True),
                               init_weights=tmp_path / "zero_start.pt", export_half=False)
     trained = load_model(train(cfg, progress=False)).state_dict()
     # The file's layers are taken (a 1e-9 learning rate barely moves them); the new start gates begin at zero.
     for k, v in source.state_dict().items():
         torch.testing.assert_close(trained[k], v, atol=1e-6, rtol=0)
     assert float(trained["start_gates.weight"].abs().max()) < 1e-6
+    from monobino.stereo.networks.raft import GATE_SCALE, GATE_START_LOGIT
+
+    torch.testing.assert_close(trained["start_gate_head.bias"], torch.full((2,), GATE_START_LOGIT / GATE_SCALE),
+                               atol=1e-6, rtol=0)  # the gate starts mostly open
     save_model(tmp_path / "psmnet.pt", build_model(PSMNET_PRESETS["tiny"]))
     with pytest.raises(MonobinoError, match="holds another network"):
         train(dataclasses.replace(cfg, out=tmp_path / "run2", init_weights=tmp_path / "psmnet.pt"), progress=False)

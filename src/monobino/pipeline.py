@@ -22,7 +22,7 @@ from monobino.reproject import (MIN_DEPTH_M, depth_to_disparity, disparity_range
 from monobino.rig import Rectification, Rig, rectification
 from monobino.stereo import GuidedSGMConfig, SGBMConfig, guided_sgm_disparity, sgbm_disparity
 from monobino.stereo.fill import FILL_SUFFIX, fill_holes
-from monobino.stereo.start import classical_start
+from monobino.stereo.start import network_start
 from monobino.structured_light import MSLConfig, MSLResult, msl_depth, prepare_reference
 
 MODELS_DIR = Path(__file__).parent / "models"
@@ -169,12 +169,11 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
         from monobino.stereo.networks import network_disparity
 
         model, guided, device = _network(method, config.device)
-        start = start_valid = None
-        if getattr(model.config, "start", "zero") == "classical":
-            start, start_valid = classical_start(grey, right, num_disparities, dense_hints)
+        hints = hints if guided else None
+        start, start_valid = network_start(model.config, grey, right, num_disparities, dense_hints, hints, config.sgm)
         from monobino.stereo.networks.infer import use_bf16
 
-        return network_disparity(model, left, right, hints if guided else None, device, start, start_valid,
+        return network_disparity(model, left, right, hints, device, start, start_valid,
                                  use_bf16(config.precision, device))
     if method == "sgbm":
         return sgbm_disparity(grey, right, num_disparities, config.sgbm)

@@ -1,7 +1,7 @@
 """A fast classical estimate for a network to start its refinement from (instead of zero).
 
-Projector on: the structured light's ``d'_m`` where it answers; otherwise (projector off, or too
-few structured-light pixels) OpenCV SGBM; the holes of either filled along the row
+Projector on: the structured light's ``d'_m`` where it answers; elsewhere a stereo matcher (OpenCV
+SGBM, or the project's guided SGM with the hints); the remaining holes filled along the row
 (:func:`monobino.stereo.fill.fill_holes`). The network then learns corrections and filling rather
 than the whole search.
 """
@@ -12,28 +12,57 @@ import numpy as np
 
 from monobino.stereo.fill import fill_holes
 from monobino.stereo.sgbm import sgbm_disparity
+from monobino.stereo.sgm import GuidedSGMConfig, guided_sgm_disparity
 
 MIN_HINT_DENSITY = 0.2
-"""Below this share of pixels with structured light, SGBM gives the start instead."""
+"""``sgbm`` start: below this share of pixels with structured light, SGBM gives the whole start instead."""
+
+START_MATCHERS = ("sgbm", "guided-sgm")
+"""What gives the start where the structured light does not answer."""
 
 
 def classical_start(left: np.ndarray, right: np.ndarray, num_disparities: int,
-                    dense_hints: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                    dense_hints: np.ndarray | None = None, hints: np.ndarray | None = None,
+                    matcher: str = "sgbm", sgm: GuidedSGMConfig = GuidedSGMConfig()) -> tuple[np.ndarray, np.ndarray]:
     """The starting disparity of a classical-start network.
 
     Args:
         left: (H, W) float32 in [0, 1], rectified left image (RGB as grey).
         right: (H, W) float32 in [0, 1], rectified right image (IR).
-        num_disparities: SGBM's search range, pixels.
+        num_disparities: the matcher's search range, pixels.
         dense_hints: (H, W) float32 dense structured-light disparity ``d'_m`` in the rectified left
             view, pixels, NaN = none (None: projector off).
+        hints: (H, W) float32 sparse hints for ``guided-sgm``, pixels, NaN = none (None: passive).
+        matcher: ``sgbm`` (the start is ``d'_m`` where at least :data:`MIN_HINT_DENSITY` of the
+            pixels have it, SGBM otherwise) or ``guided-sgm`` (``d'_m`` where it answers, guided SGM
+            with ``hints`` everywhere else).
+        sgm: guided SGM's settings.
 
     Returns:
         start: (H, W) float32 disparity, pixels, 0 only on rows where nothing answered; valid:
         (H, W) bool, where it was measured rather than filled.
     """
-    if dense_hints is not None and np.isfinite(dense_hints).mean() >= MIN_HINT_DENSITY:
-        base = dense_hints
+    if matcher not in START_MATCHERS:
+        raise ValueError(f"start matcher: one of {START_MATCHERS}, got {matcher!r}")
+    have_dense = dense_hints is not None and np.isfinite(dense_hints).any()
+    if matcher == "sgbm":
+        if have_dense and np.isfinite(dense_hints).mean() >= MIN_HINT_DENSITY:
+            base = dense_hints
+        else:
+            base = sgbm_disparity(left, right, num_disparities)
     else:
-        base = sgbm_disparity(left, right, num_disparities)
+        base = guided_sgm_disparity(left, right, num_disparities, hints, sgm)
+        if have_dense:
+            base = np.where(np.isfinite(dense_hints), dense_hints, base).astype(np.float32)
     return np.nan_to_num(fill_holes(base), nan=0.0), np.isfinite(base)
+
+
+def network_start(config, left: np.ndarray, right: np.ndarray, num_disparities: int,
+                  dense_hints: np.ndarray | None = None, hints: np.ndarray | None = None,
+                  sgm: GuidedSGMConfig = GuidedSGMConfig()) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """:func:`classical_start` as a network's config asks for it (``start``, ``start_matcher``), or
+    ``(None, None)`` for a network that starts from zero. Arguments as :func:`classical_start`."""
+    if getattr(config, "start", "zero") != "classical":
+        return None, None
+    return classical_start(left, right, num_disparities, dense_hints, hints,
+                           getattr(config, "start_matcher", "sgbm"), sgm)

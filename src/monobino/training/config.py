@@ -105,6 +105,10 @@ class TrainConfig:
     init_weights: Path | None = None
     """Start a new run from this model file's weights (same network config; e.g. a bundled model,
     to continue its training with a fresh optimiser)."""
+    max_minutes: float = 0.0
+    """Stop after this much training wall time in this process, minutes (checkpoint and model.pt are
+    written; the same command resumes); 0: run all ``steps``. The learning-rate schedule still follows
+    ``steps``: size them to the time (as ``scripts/train_gpu.sh`` does) and keep this as a guard."""
 
 
     def resume_key(self) -> str:
@@ -113,7 +117,7 @@ class TrainConfig:
         (threads, workers, device, logging, export)."""
         d = dataclasses.asdict(self)
         for name in ("out", "steps", "workers", "threads", "device", "log_every", "checkpoint_every", "cache_dir",
-                     "export_half", "init_weights"):
+                     "export_half", "init_weights", "max_minutes"):
             d.pop(name)
         return json.dumps(d, sort_keys=True, default=str)
 

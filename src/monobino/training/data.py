@@ -156,7 +156,7 @@ def _hints_for(pair: TrainingPair, key: str, cfg: HintConfig, rng: np.random.Gen
 
 
 START_NUM_DISPARITIES = 128
-"""SGBM's search range when a classical start is computed for a training crop (never from the GT)."""
+"""The matcher's search range when a classical start is computed for a training crop (never from the GT)."""
 
 
 class StereoTrainingSet(IterableDataset):
@@ -171,11 +171,12 @@ class StereoTrainingSet(IterableDataset):
         hints: G settings.
         augment: augmentation.
         seed: stream seed; each DataLoader worker and DDP rank must pass a different one.
-        start: also compute the classical start of each crop.
+        start: also compute the classical start of each crop with this matcher
+            (:data:`monobino.stereo.start.START_MATCHERS`); None: no start.
     """
 
     def __init__(self, sources: list, mix: str, hints: HintConfig, augment: AugmentConfig, seed: int,
-                 start: bool = False):
+                 start: str | None = None):
         if mix not in MIXES:
             raise MonobinoError(f"--mix: unknown '{mix}' (choose from {', '.join(MIXES)})")
         self.sources, self.mix, self.hints, self.augment, self.seed = sources, mix, hints, augment, seed
@@ -200,9 +201,9 @@ class StereoTrainingSet(IterableDataset):
             "valid": torch.from_numpy(valid)[None],
             "hints": torch.from_numpy(hints)[None],
         }
-        if self.start:
+        if self.start is not None:
             start, start_valid = classical_start(rgb_to_grey(left), right, START_NUM_DISPARITIES,
-                                                 dense if key == "speckled" else None)
+                                                 dense if key == "speckled" else None, hints, self.start)
             out["start"] = torch.from_numpy(start)[None]
             out["start_valid"] = torch.from_numpy(start_valid)[None]
         return out

@@ -135,7 +135,8 @@ def _data(cfg: TrainConfig, rank: int, step: int):
     stream_seed = cfg.seed * 1_000_003 + rank * 7919 + step
     sources = [open_source(s, stream_seed, cache) for s in cfg.data]
     dataset = StereoTrainingSet(sources, cfg.mix, cfg.hints, cfg.augment, stream_seed,
-                                start=getattr(cfg.network, "start", "zero") == "classical")
+                                start=cfg.network.start_matcher if getattr(cfg.network, "start", "zero") == "classical"
+                                else None)
     # Workers start from a fresh server process, not by fork: a process that already ran OpenMP
     # (torch's and numba's threads) cannot fork safely, and libgomp kills such a child.
     return iter(DataLoader(dataset, batch_size=cfg.batch_size, num_workers=cfg.workers,
@@ -203,7 +204,12 @@ def train(cfg: TrainConfig, progress: bool = True) -> Path:
             acc[k].append(v)
         bar.update(1)
         seconds = state.seconds_before + time.time() - t0
-        last = state.step == cfg.steps
+        out_of_time = cfg.max_minutes > 0 and time.time() - t0 >= 60 * cfg.max_minutes
+        if cfg.max_minutes > 0 and world > 1:  # every process stops at the same step
+            flag = torch.tensor([float(out_of_time)], device=device)
+            dist.all_reduce(flag, op=dist.ReduceOp.MAX)
+            out_of_time = bool(flag.item())
+        last = state.step == cfg.steps or out_of_time
         if rank == 0 and (state.step % cfg.log_every == 0 or last):
             row = {"step": state.step, **{k: f"{np.nanmean(v):.4f}" for k, v in acc.items()},
                    "lr": f"{state.scheduler.get_last_lr()[0]:.3e}", "seconds": f"{seconds:.1f}"}
@@ -213,6 +219,8 @@ def train(cfg: TrainConfig, progress: bool = True) -> Path:
             acc = {k: [] for k in acc}
         if rank == 0 and (state.step % cfg.checkpoint_every == 0 or last):
             _save_checkpoint(state, cfg, ckpt_path, seconds)
+        if out_of_time:
+            break
     bar.close()
     final = out / "model.pt"
     if rank == 0:

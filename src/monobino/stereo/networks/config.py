@@ -42,6 +42,13 @@ class RAFTStereoConfig:
     ``classical`` (:func:`monobino.stereo.start.classical_start`: structured light where it
     answers, SGBM elsewhere, holes filled), so the network learns corrections and filling: the
     output is the full-resolution start plus the upsampled correction."""
+    start_matcher: Literal["sgbm", "guided-sgm"] = "sgbm"
+    """``classical`` start: what answers where the structured light does not (projector off: the
+    whole start): OpenCV ``sgbm``, or the project's ``guided-sgm`` with the hints."""
+    start_gate: bool = False
+    """``classical`` start: the correction is weighed per full-resolution pixel by a learned gate in
+    [0, 1], one for measured and one for filled start pixels, so a correct start keeps its detail
+    where the coarse correction belongs to another surface."""
     gsm: GSMConfig = field(default_factory=GSMConfig)
     """Guidance in the cost volume (σ in pixels of the feature grid)."""
 

@@ -14,6 +14,13 @@ from monobino.stereo.networks.encoder import Encoder, ResidualBlock
 from monobino.stereo.networks.guidance import downsample_hints
 from monobino.stereo.networks.update import UpdateBlock
 
+GATE_SCALE = 10.0
+"""The start gate's logits are its convolution times this (Adam moves every weight by about the
+learning rate per step; the scale lets the gate open or close within one training run)."""
+GATE_START_LOGIT = 2.0
+"""The start gate's initial logit (sigmoid 0.88: a network fine-tuned from one without the gate
+starts close to it)."""
+
 
 def convex_upsample(disparity: torch.Tensor, mask: torch.Tensor, factor: int) -> torch.Tensor:
     """Each fine pixel is a softmax-weighted mix of its coarse 3×3 neighbourhood (RAFT).
@@ -67,6 +74,12 @@ class RAFTStereo(nn.Module):
             self.start_gates = nn.Conv2d(2, 3 * c.hidden_dim, 3, padding=1)
             nn.init.zeros_(self.start_gates.weight)
             nn.init.zeros_(self.start_gates.bias)
+            if c.start_gate:
+                # Gate logits for (measured, filled) start pixels from the finest hidden state, scaled
+                # so that a few thousand Adam steps can close a gate; they start mostly open (0.88).
+                self.start_gate_head = nn.Conv2d(c.hidden_dim, 2, 3, padding=1)
+                nn.init.zeros_(self.start_gate_head.weight)
+                nn.init.constant_(self.start_gate_head.bias, GATE_START_LOGIT / GATE_SCALE)
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, hints: torch.Tensor | None = None,
                 iters: int | None = None, sequence: bool | None = None, start: torch.Tensor | None = None,
@@ -117,8 +130,20 @@ class RAFTStereo(nn.Module):
                 if start is None:
                     predictions.append(convex_upsample(disparity, mask, self.factor))
                 else:
-                    predictions.append(start + convex_upsample(disparity - start_coarse, mask, self.factor))
+                    correction = convex_upsample(disparity - start_coarse, mask, self.factor)
+                    if hasattr(self, "start_gate_head"):
+                        correction = correction * self._gate(nets[0], start_valid, start)
+                    predictions.append(start + correction)
         return predictions
+
+    def _gate(self, net: torch.Tensor, start_valid: torch.Tensor | None, start: torch.Tensor) -> torch.Tensor:
+        """(B, 1, H, W) weight in [0, 1] of the correction at each full-resolution pixel: the measured
+        gate where the start was measured, the filled one elsewhere (both bilinear from the coarse grid)."""
+        logits = F.interpolate(GATE_SCALE * self.start_gate_head(net), scale_factor=self.factor, mode="bilinear",
+                               align_corners=False)
+        g = torch.sigmoid(logits)
+        v = torch.ones_like(start) if start_valid is None else start_valid.to(start.dtype)
+        return v * g[:, :1] + (1 - v) * g[:, 1:]
 
 
 __all__ = ["RAFTStereo", "convex_upsample"]
