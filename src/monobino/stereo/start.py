@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from monobino.stereo.fill import fill_holes
+from monobino.stereo.networks.config import PSMNetConfig, RAFTStereoConfig
 from monobino.stereo.sgbm import sgbm_disparity
 from monobino.stereo.sgm import GuidedSGMConfig, guided_sgm_disparity
 
@@ -57,7 +58,7 @@ def classical_start(left: np.ndarray, right: np.ndarray, num_disparities: int,
     return np.nan_to_num(fill_holes(base), nan=0.0), np.isfinite(base)
 
 
-def network_start(config, left: np.ndarray, right: np.ndarray, num_disparities: int,
+def network_start(config: RAFTStereoConfig | PSMNetConfig, left: np.ndarray, right: np.ndarray, num_disparities: int,
                   dense_hints: np.ndarray | None = None, hints: np.ndarray | None = None,
                   sgm: GuidedSGMConfig = GuidedSGMConfig()) -> tuple[np.ndarray | None, np.ndarray | None]:
     """:func:`classical_start` as a network's config asks for it (``start``, ``start_matcher``), or
