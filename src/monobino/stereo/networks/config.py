@@ -40,7 +40,7 @@ class RAFTStereoConfig:
     start: Literal["zero", "classical"] = "zero"
     """Where the updates start: ``zero`` (the paper's networks: the whole search is learned) or
     ``classical`` (:func:`monobino.stereo.start.classical_start`: structured light where it
-    answers, SGBM elsewhere, holes filled), so the network learns corrections and filling: the
+    answers, ``start_matcher`` elsewhere, holes filled), so the network learns corrections and filling: the
     output is the full-resolution start plus the upsampled correction."""
     start_matcher: Literal["sgbm", "guided-sgm"] = "sgbm"
     """``classical`` start: what answers where the structured light does not (projector off: the
