@@ -1,7 +1,7 @@
 """Choose a network's GRU iterations at inference on held-out generated data (never on real pairs).
 
 Validation data: procedural pairs (seeds from 900000, passive and speckled right images, hints from
-degraded GT) and simulated rooms (seeds 2000-2009, `half` preset, projector on and off), none of them
+degraded GT; ``--photo-probability`` textures that share of their layers with held-out photographs) and simulated rooms (seeds 2000-2009, `half` preset, projector on and off), none of them
 seen in training. Prints Bad2 (%, pooled over pixels) per iteration count; last line
 ``best_iters=<n>``. Used to set ``test_iters`` of a bundled model (see its model card).
 
@@ -27,10 +27,10 @@ from monobino.stereo.start import network_start
 from monobino.training.procedural import ProceduralConfig, procedural_pair
 
 
-def _pairs(n_procedural: int, n_rooms: int):
+def _pairs(n_procedural: int, n_rooms: int, photo_probability: float):
     """(left, right, gt, dense hints or None, search range) of the validation set."""
     for i in range(n_procedural):
-        p = procedural_pair(900_000 + i, ProceduralConfig())
+        p = procedural_pair(900_000 + i, ProceduralConfig(photo_probability=photo_probability))
         yield p.left, p.rights["passive"], p.disparity, None, 128
         yield p.left, p.rights["speckled"], p.disparity, p.msl_hints["speckled"], 128
     rig = preset("half")
@@ -49,6 +49,10 @@ def main() -> None:
     ap.add_argument("--iters", type=int, nargs="+", default=[2, 4, 6, 8, 12])
     ap.add_argument("--procedural", type=int, default=12, help="procedural validation pairs")
     ap.add_argument("--rooms", type=int, default=6, help="simulated validation rooms")
+    ap.add_argument("--photo-probability", type=float, default=0.0,
+                    help="share of the procedural layers textured with matplotlib's two sample photographs "
+                         "(never in a --photos training folder); 0: synthetic textures only, the set the "
+                         "model card's older rows were measured on")
     args = ap.parse_args()
     path = MODELS_DIR / f"{args.method}.pt" if args.method in NETWORK_METHODS else args.method
     ckpt = read_checkpoint(path)
@@ -57,7 +61,7 @@ def main() -> None:
     sums = {n: MetricSums() for n in args.iters}
     cfg = PipelineConfig()
     with torch.no_grad():
-        for k, (left, right, gt, dense, nd) in enumerate(_pairs(args.procedural, args.rooms)):
+        for k, (left, right, gt, dense, nd) in enumerate(_pairs(args.procedural, args.rooms, args.photo_probability)):
             hints = sample_hints(dense, cfg.hint_fraction, k) if dense is not None and guided else None
             start, start_valid = network_start(model.config, rgb_to_grey(left), right, nd, dense, hints)
             for n in args.iters:

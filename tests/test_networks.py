@@ -255,6 +255,16 @@ def test_a_guided_sgm_start_fills_the_structured_lights_holes_with_sgm():
     np.testing.assert_array_equal(start[outside], sgm[outside])  # SGM elsewhere
     np.testing.assert_array_equal(valid, np.isfinite(dense) | np.isfinite(sgm))
     assert np.isfinite(start).all() and np.median(np.abs(start[:, 40:] - 6)) < 0.3
+    # The classical method msl+guided-sgm+fill is that start, from the pipeline's matcher entry.
+    from monobino.io.images import rgb_to_grey
+    from monobino.pipeline import match_rectified
+
+    rgb = np.repeat(left[..., None], 3, -1)
+    none = np.full(left.shape, np.nan, np.float32)
+    fused = match_rectified("msl+guided-sgm+fill", rgb, right, none, 32, dense_hints=dense)
+    np.testing.assert_array_equal(fused, classical_start(rgb_to_grey(rgb), right, 32, dense, none, "guided-sgm")[0])
+    passive = match_rectified("msl+guided-sgm+fill", rgb, right, none, 32)  # projector off: guided SGM, filled
+    np.testing.assert_array_equal(passive, match_rectified("guided-sgm+fill", rgb, right, none, 32))
     with pytest.raises(ValueError, match="start matcher"):
         classical_start(left, right, 32, matcher="bm")
 

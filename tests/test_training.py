@@ -203,12 +203,13 @@ def test_sequence_loss_ignores_gt_beyond_the_networks_range():
     assert float(sequence_loss([pred], gt, valid, max_disparity=127.0)[0]) == pytest.approx(1.0)
 
 
-def test_procedural_pairs_have_exact_gt_and_are_deterministic():
+@pytest.mark.parametrize("photo_probability", [0.0, 1.0])
+def test_procedural_pairs_have_exact_gt_and_are_deterministic(photo_probability):
     import cv2
 
     from monobino.training.procedural import ProceduralConfig, procedural_pair, render_layers
 
-    cfg = ProceduralConfig(size=(96, 160))
+    cfg = ProceduralConfig(size=(96, 160), photo_probability=photo_probability)
     left, right, gt = render_layers(np.random.default_rng(5), cfg)
     h, w = gt.shape
     xx, yy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
@@ -228,11 +229,36 @@ def test_procedural_pairs_have_exact_gt_and_are_deterministic():
     assert (a.rights["speckled"] >= a.rights["passive"] - 1e-6).all() and np.isfinite(a.msl_hints["speckled"]).any()
 
 
+def test_photo_textures_come_from_a_folder_of_images_only(tmp_path):
+    import cv2
+
+    from monobino.errors import MonobinoError
+    from monobino.training.procedural import ProceduralConfig, load_photos, render_layers
+
+    photo = (np.random.default_rng(0).random((80, 120, 3)) * 255).astype(np.uint8)
+    cv2.imwrite(str(tmp_path / "a.png"), photo)
+    cv2.imwrite(str(tmp_path / "icon.png"), photo[:20, :20])  # too small to be a texture
+    (tmp_path / "b.jpg").write_bytes(b"not an image")  # unreadable: skipped
+    (tmp_path / "c.pkl").write_bytes(b"\x80\x04K\x01.")  # not an image suffix: never opened
+    (only,) = load_photos(str(tmp_path))
+    np.testing.assert_array_equal(only, photo)
+    # Every textured layer shows the photograph: its colours, remixed, not a synthetic pattern's.
+    left, _, _ = render_layers(np.random.default_rng(3), ProceduralConfig(size=(64, 96), photos=str(tmp_path),
+                                                                          photo_probability=1.0, plain_probability=0.0))
+    assert left.std() > 0.1
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(MonobinoError, match="no readable image"):
+        load_photos(str(empty))
+    with pytest.raises(MonobinoError, match="not a folder"):
+        load_photos(str(tmp_path / "missing"))
+
+
 def test_a_short_run_on_procedural_pairs_learns_to_match(tmp_path, tiny_capture_dir):
     from monobino.stereo.networks import network_disparity
     from monobino.training.procedural import ProceduralConfig, procedural_pair
 
-    held_out = [procedural_pair(10_000 + i, ProceduralConfig(max_disparity=(16.0,))) for i in range(3)]
+    held_out = [procedural_pair(10_000 + i, ProceduralConfig(max_disparity=(16.0,), photo_probability=0.0)) for i in range(3)]
 
     def epe(model):
         return np.mean([np.nanmean(np.abs(network_disparity(model, p.left, p.rights["passive"]) - p.disparity))

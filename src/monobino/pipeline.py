@@ -22,13 +22,15 @@ from monobino.reproject import (MIN_DEPTH_M, depth_to_disparity, disparity_range
 from monobino.rig import Rectification, Rig, rectification
 from monobino.stereo import GuidedSGMConfig, SGBMConfig, guided_sgm_disparity, sgbm_disparity
 from monobino.stereo.fill import FILL_SUFFIX, fill_holes
-from monobino.stereo.start import network_start
+from monobino.stereo.start import msl_guided_sgm_disparity, network_start
 from monobino.structured_light import MSLConfig, MSLResult, msl_depth, prepare_reference
 
 MODELS_DIR = Path(__file__).parent / "models"
 """The bundled trained networks, ``NAME.pt`` (see ``MODEL_CARD.md`` there)."""
-CLASSICAL_METHODS = ("guided-sgm+fill", "guided-sgm", "sgbm+fill", "sgbm", "msl")
-"""The classical methods; ``+fill``: holes filled along the row (:func:`monobino.stereo.fill.fill_holes`)."""
+CLASSICAL_METHODS = ("msl+guided-sgm+fill", "msl+guided-sgm", "guided-sgm+fill", "guided-sgm", "sgbm+fill", "sgbm", "msl")
+"""The classical methods; ``msl+guided-sgm``: the structured light where it answers, guided SGM elsewhere
+(:func:`monobino.stereo.start.msl_guided_sgm_disparity`); ``+fill``: holes filled along the row
+(:func:`monobino.stereo.fill.fill_holes`)."""
 NETWORK_METHODS = tuple(n for n in ("raft-om-g-cs", "raft-om-g", "raft-om", "raft-m", "raft-o")
                         if (MODELS_DIR / f"{n}.pt").exists())
 DEFAULT_METHOD = "guided-sgm+fill"
@@ -150,20 +152,22 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
     """Run a stereo matcher (not ``msl``) on a rectified pair.
 
     Args:
-        method: ``sgbm``, ``guided-sgm`` (either with ``+fill``), a bundled network or a checkpoint path.
+        method: ``sgbm``, ``guided-sgm``, ``msl+guided-sgm`` (each with or without ``+fill``), a bundled
+            network or a checkpoint path.
         left: (H, W, 3) float32 in [0, 1], rectified left (RGB) image.
         right: (H, W) float32 in [0, 1], rectified right (IR) image.
         hints: (H, W) float32 sparse hint disparity, pixels, NaN = none; unguided methods ignore it.
         num_disparities: search range of the classical matchers (a multiple of 16).
         config: settings.
         dense_hints: (H, W) float32 dense structured-light disparity ``d'_m`` (before sampling), for
-            networks that start from a classical estimate; None: projector off.
+            ``msl+guided-sgm`` and networks that start from a classical estimate; None: projector off.
 
     Returns:
         (H, W) float32 disparity, pixels, NaN = none.
     """
     if method.endswith(FILL_SUFFIX):
-        return fill_holes(match_rectified(method.removesuffix(FILL_SUFFIX), left, right, hints, num_disparities, config))
+        return fill_holes(match_rectified(method.removesuffix(FILL_SUFFIX), left, right, hints, num_disparities, config,
+                                          dense_hints))
     grey = rgb_to_grey(left)
     if is_network(method):
         from monobino.stereo.networks import network_disparity
@@ -179,6 +183,8 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
         return sgbm_disparity(grey, right, num_disparities, config.sgbm)
     if method == "guided-sgm":
         return guided_sgm_disparity(grey, right, num_disparities, hints, config.sgm)
+    if method == "msl+guided-sgm":
+        return msl_guided_sgm_disparity(grey, right, num_disparities, dense_hints, hints, config.sgm)
     raise MonobinoError(f"--method: '{method}' is not a stereo matcher")
 
 

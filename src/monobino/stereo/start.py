@@ -22,6 +22,29 @@ START_MATCHERS = ("sgbm", "guided-sgm")
 """What gives the start where the structured light does not answer."""
 
 
+def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: int,
+                             dense_hints: np.ndarray | None = None, hints: np.ndarray | None = None,
+                             sgm: GuidedSGMConfig = GuidedSGMConfig()) -> np.ndarray:
+    """Classical fusion (method ``msl+guided-sgm``): the structured light's ``d'_m`` where it answers,
+    guided SGM with the hints everywhere else; plain SGM where neither is given (projector off).
+
+    Args:
+        left: (H, W) float32 in [0, 1], rectified left image (RGB as grey).
+        right: (H, W) float32 in [0, 1], rectified right image (IR).
+        num_disparities: guided SGM's search range, pixels.
+        dense_hints: (H, W) float32 dense ``d'_m`` in the rectified left view, pixels, NaN = none.
+        hints: (H, W) float32 sparse hints for guided SGM, pixels, NaN = none.
+        sgm: guided SGM's settings.
+
+    Returns:
+        (H, W) float32 disparity, pixels, NaN = none.
+    """
+    base = guided_sgm_disparity(left, right, num_disparities, hints, sgm)
+    if dense_hints is None:
+        return base
+    return np.where(np.isfinite(dense_hints), dense_hints, base).astype(np.float32)
+
+
 def classical_start(left: np.ndarray, right: np.ndarray, num_disparities: int,
                     dense_hints: np.ndarray | None = None, hints: np.ndarray | None = None,
                     matcher: str = "sgbm", sgm: GuidedSGMConfig = GuidedSGMConfig()) -> tuple[np.ndarray, np.ndarray]:
@@ -35,8 +58,7 @@ def classical_start(left: np.ndarray, right: np.ndarray, num_disparities: int,
             view, pixels, NaN = none (None: projector off).
         hints: (H, W) float32 sparse hints for ``guided-sgm``, pixels, NaN = none (None: passive).
         matcher: ``sgbm`` (the start is ``d'_m`` where at least :data:`MIN_HINT_DENSITY` of the
-            pixels have it, SGBM otherwise) or ``guided-sgm`` (``d'_m`` where it answers, guided SGM
-            with ``hints`` everywhere else).
+            pixels have it, SGBM otherwise) or ``guided-sgm`` (:func:`msl_guided_sgm_disparity`).
         sgm: guided SGM's settings.
 
     Returns:
@@ -45,16 +67,12 @@ def classical_start(left: np.ndarray, right: np.ndarray, num_disparities: int,
     """
     if matcher not in START_MATCHERS:
         raise ValueError(f"start matcher: one of {START_MATCHERS}, got {matcher!r}")
-    have_dense = dense_hints is not None and np.isfinite(dense_hints).any()
-    if matcher == "sgbm":
-        if have_dense and np.isfinite(dense_hints).mean() >= MIN_HINT_DENSITY:
-            base = dense_hints
-        else:
-            base = sgbm_disparity(left, right, num_disparities)
+    if matcher == "guided-sgm":
+        base = msl_guided_sgm_disparity(left, right, num_disparities, dense_hints, hints, sgm)
+    elif dense_hints is not None and np.isfinite(dense_hints).mean() >= MIN_HINT_DENSITY:
+        base = dense_hints
     else:
-        base = guided_sgm_disparity(left, right, num_disparities, hints, sgm)
-        if have_dense:
-            base = np.where(np.isfinite(dense_hints), dense_hints, base).astype(np.float32)
+        base = sgbm_disparity(left, right, num_disparities)
     return np.nan_to_num(fill_holes(base), nan=0.0), np.isfinite(base)
 
 

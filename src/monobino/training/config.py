@@ -68,6 +68,10 @@ class TrainConfig:
     ``sceneflow:`` / ``irs:`` / ``middlebury2005:`` / ``middlebury2006:`` / ``middlebury2014:`` /
     ``kitti2012:`` / ``kitti2015:`` / ``eth3d:`` + PATH (right image as grey IR, speckles added by the
     paper's "modified" transform, hints from degraded GT)."""
+    photos: Path | None = None
+    """Folder of photographs that ``procedural`` layers are textured with (half of its textured
+    layers; images only, ``make photos`` unpacks the ones scikit-image ships); default: the two
+    sample photographs matplotlib ships."""
     mix: Literal["O", "M", "OM"] = "OM"
     """Right images: O passive (projector off), M with speckles, OM both at random."""
     hints: HintConfig = field(default_factory=HintConfig)

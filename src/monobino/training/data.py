@@ -4,7 +4,7 @@ on the fly, mixed as the paper's O / M / OM, with structured-light or GT hints f
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -117,23 +117,26 @@ class DatasetSource:
         raise MonobinoError(f"{self.dataset.root}: no readable sample with GT disparity found")
 
 
-def open_source(spec: str, seed: int = 0, cache: Path | None = None, msl: MSLConfig = MSLConfig()):
-    """``procedural`` or ``procedural:D`` (:mod:`monobino.training.procedural`; D: the largest disparity), ``sim:half`` / ``sim:full`` / ``sim:RIG.yaml`` (simulator on the fly), a dataset as ``KIND:PATH``
+def open_source(spec: str, seed: int = 0, cache: Path | None = None, msl: MSLConfig = MSLConfig(),
+                photos: Path | None = None):
+    """``procedural`` or ``procedural:D`` (:mod:`monobino.training.procedural`; D: the largest
+    disparity; ``photos``: its folder of photographs, None: matplotlib's), ``sim:half`` / ``sim:full`` / ``sim:RIG.yaml`` (simulator on the fly), a dataset as ``KIND:PATH``
     (:data:`monobino.datasets.READERS`: ``sceneflow:``, ``irs:``, ``kitti2015:``, …; ``captures:PATH``
     or just ``PATH`` is a folder of capture folders, with structured light run on them)."""
     from monobino.datasets import is_dataset_spec, open_dataset
 
     kind, _, rest = spec.partition(":")
     if kind == "procedural":
-        from monobino.training.procedural import ProceduralConfig, ProceduralSource
+        from monobino.training.procedural import ProceduralConfig, ProceduralSource, load_photos
 
-        if not rest:
-            return ProceduralSource(seed)
-        try:
-            d_max = float(rest)
-        except ValueError:
-            raise MonobinoError(f"--data: {spec!r}: procedural:D takes the largest disparity D in pixels") from None
-        return ProceduralSource(seed, ProceduralConfig(max_disparity=(d_max,)))
+        config = ProceduralConfig(photos=None if photos is None else str(photos))
+        if rest:
+            try:
+                config = replace(config, max_disparity=(float(rest),))
+            except ValueError:
+                raise MonobinoError(f"--data: {spec!r}: procedural:D takes the largest disparity D in pixels") from None
+        load_photos(config.photos)  # a bad folder fails here, not in a data worker
+        return ProceduralSource(seed, config)
     if kind == "sim":
         return SimulatorSource(rest or "half", seed, msl)
     if is_dataset_spec(spec):

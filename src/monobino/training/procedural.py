@@ -12,10 +12,13 @@ the projector's speckles as well (:func:`monobino.simulate.modified_right.modify
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
 
 import cv2
 import numpy as np
 
+from monobino.errors import MonobinoError
 from monobino.reproject import degrade_like_msl
 from monobino.simulate.modified_right import modify_right
 
@@ -37,6 +40,64 @@ class ProceduralConfig:
     """Probability that a layer is nearly plain (weak texture, as white walls)."""
     thin_probability: float = 0.15
     """Probability that a shape is a thin bar (poles, table legs, cables)."""
+    photo_probability: float = 0.5
+    """Probability that a textured layer shows a photograph (:func:`load_photos`) rather than a
+    synthetic pattern: natural image statistics, as the real pairs have."""
+    photos: str | None = None
+    """Folder of photographs for those layers (PNG / JPEG / BMP / TIFF, read as images only);
+    None: the sample photographs matplotlib ships (two)."""
+
+PHOTO_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+MIN_PHOTO_SIDE = 64
+"""Smaller images (icons, test patterns) are not used as textures, pixels."""
+
+
+@lru_cache(maxsize=4)
+def load_photos(folder: str | None = None) -> tuple[np.ndarray, ...]:
+    """The photographs procedural layers are textured with, (H, W, 3) uint8 BGR each.
+
+    Args:
+        folder: a folder of images (its files ending in :data:`PHOTO_SUFFIXES`, at least
+            :data:`MIN_PHOTO_SIDE` a side; grey ones are kept as grey); None: matplotlib's sample photographs.
+
+    Raises:
+        MonobinoError: the folder is missing or holds no readable image of that size.
+    """
+    if folder is None:
+        from matplotlib import cbook
+
+        paths = [Path(cbook.get_sample_data(n, asfileobj=False)) for n in ("grace_hopper.jpg", "Minduka_Present_Blue_Pack.png")]
+    else:
+        if not Path(folder).is_dir():
+            raise MonobinoError(f"--photos: {folder} is not a folder")
+        paths = sorted(p for p in Path(folder).iterdir() if p.suffix.lower() in PHOTO_SUFFIXES)
+    photos = []
+    for path in paths:
+        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if img is not None and min(img.shape[:2]) >= MIN_PHOTO_SIDE:
+            photos.append(img)
+    if not photos:
+        raise MonobinoError(f"--photos: {folder} holds no readable image of at least {MIN_PHOTO_SIDE} px a side")
+    return tuple(photos)
+
+
+def _photo_texture(rng: np.random.Generator, h: int, w: int, photos: tuple[np.ndarray, ...]) -> np.ndarray:
+    """(h, w, 3) float32 albedo in [0, 1]: a photograph near its own scale, rotated and shifted at
+    random (mirrored beyond its border), its colours remixed, its contrast changed."""
+    img = photos[int(rng.integers(len(photos)))]
+    ph, pw = img.shape[:2]
+    scale = float(np.exp(rng.uniform(np.log(0.3), np.log(1.5))))  # image pixels per photo pixel: its own detail
+    rot = cv2.getRotationMatrix2D((pw / 2, ph / 2), rng.uniform(-30, 30), scale)
+    rot[:, 2] += (w / 2 - pw / 2, h / 2 - ph / 2) + rng.uniform(-0.5, 0.5, 2) * (pw * scale, ph * scale)
+    if rng.random() < 0.5:
+        rot[0] = -rot[0]
+        rot[0, 2] += w
+    t = cv2.warpAffine(img, rot, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+    t = t.astype(np.float32) / 255.0
+    mix = rng.dirichlet(np.ones(3), 3).astype(np.float32) if rng.random() < 0.5 else np.eye(3, dtype=np.float32)[rng.permutation(3)]
+    t = t @ mix.T
+    mean = t.mean((0, 1), keepdims=True)
+    return np.clip(mean + rng.uniform(0.5, 1.5) * (t - mean) + rng.uniform(-0.15, 0.15), 0, 1).astype(np.float32)
 
 
 def _fractal(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
@@ -53,11 +114,13 @@ def _fractal(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
     return out / total
 
 
-def _texture(rng: np.random.Generator, h: int, w: int, plain: bool) -> np.ndarray:
+def _texture(rng: np.random.Generator, h: int, w: int, plain: bool, config: ProceduralConfig) -> np.ndarray:
     """(h, w, 3) float32 albedo in [0, 1]."""
     base = rng.uniform(0.1, 0.9, 3).astype(np.float32)
     if plain:
         return np.clip(base + 0.01 * _fractal(rng, h, w)[..., None], 0, 1)
+    if config.photo_probability > 0 and rng.random() < config.photo_probability:
+        return _photo_texture(rng, h, w, load_photos(config.photos))
     kind = rng.integers(4)
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     if kind == 0:
@@ -119,7 +182,7 @@ def render_layers(rng: np.random.Generator, config: ProceduralConfig = Procedura
     for i, level in enumerate(levels):
         sx, sy = rng.uniform(-config.max_slant, config.max_slant, 2) * (0.3 if i == 0 else 1.0)
         level = max(float(level), abs(sx) * w / 2 + abs(sy) * h / 2 + 0.5)  # d > 0 over the whole image
-        tex = _texture(rng, h, w + margin, rng.random() < config.plain_probability)
+        tex = _texture(rng, h, w + margin, rng.random() < config.plain_probability, config)
         if i == 0:
             mask = np.ones((h, w + margin), np.float32)
         else:

@@ -133,7 +133,7 @@ def _data(cfg: TrainConfig, rank: int, step: int):
     cache = cfg.cache_dir or Path(cfg.out) / "cache"
     # A resumed run continues with fresh data rather than replaying the pairs it has seen.
     stream_seed = cfg.seed * 1_000_003 + rank * 7919 + step
-    sources = [open_source(s, stream_seed, cache) for s in cfg.data]
+    sources = [open_source(s, stream_seed, cache, photos=cfg.photos) for s in cfg.data]
     dataset = StereoTrainingSet(sources, cfg.mix, cfg.hints, cfg.augment, stream_seed,
                                 start=cfg.network.start_matcher if getattr(cfg.network, "start", "zero") == "classical"
                                 else None)
