@@ -55,7 +55,8 @@ def test_evaluate_writes_table_and_reuses_its_cache(tmp_path, tiny_capture_dir, 
     # ``captures:PATH`` names the same folder as PATH.
     assert main(["evaluate", f"captures:{root}", "--out", str(tmp_path / "ev")]) == 0
     md = (tmp_path / "ev" / "results.md").read_text()
-    for m in ("sgbm", "sgbm+fill", "msl", "guided-sgm", "guided-sgm+fill", "raft-om-g-cs", "raft-om-g", "raft-o"):
+    for m in ("sgbm", "sgbm+fill", "msl", "guided-sgm", "guided-sgm+fill", "msl+guided-sgm+fill", "raft-om-g-cs",
+              "raft-om-g", "raft-o"):
         assert f"| {m} |" in md
     assert "Table 1" in md
     result = json.loads((tmp_path / "ev" / "results.json").read_text())
@@ -78,7 +79,7 @@ def test_run_defaults_to_the_best_measured_method_and_runs_the_bundled_network(t
                                                                                 tiny_capture):
     out = tmp_path / "out"
     assert main(["run", str(tiny_capture_dir), "--out", str(out)]) == 0
-    assert (out / "method.txt").read_text().strip() == "guided-sgm+fill"
+    assert (out / "method.txt").read_text().strip() == "msl+guided-sgm+fill"
     gt = tiny_capture.gt.disparity
     default = disparity_metrics(read_pfm(out / "disparity.pfm"), gt)
     assert default.density == 100.0

@@ -37,8 +37,9 @@ class RunArgs:
     """Output folder (replaced atomically: a failed run leaves an earlier result untouched); it
     holds report.html, the page to look at first."""
     method: str | None = None
-    """Matcher (default: guided-sgm+fill, the method that measures best on real photographs, see the
-    README): guided-sgm / sgbm (``+fill``: holes filled along the row), msl, the bundled networks
+    """Matcher (default: msl+guided-sgm+fill, the method that measures best on real photographs, see
+    the README): msl+guided-sgm (structured light where it answers, guided SGM elsewhere) / guided-sgm /
+    sgbm (``+fill``: holes filled along the row), msl, the bundled networks
     raft-om-g-cs (guided, starts from a classical estimate), raft-om-g, raft-om / raft-m / raft-o
     (the paper's variants), or a network checkpoint (.pt) from ``monobino train``."""
     projector: Literal["on", "off"] = "on"

@@ -33,9 +33,10 @@ CLASSICAL_METHODS = ("msl+guided-sgm+fill", "msl+guided-sgm", "guided-sgm+fill",
 (:func:`monobino.stereo.fill.fill_holes`)."""
 NETWORK_METHODS = tuple(n for n in ("raft-om-g-cs", "raft-om-g", "raft-om", "raft-m", "raft-o")
                         if (MODELS_DIR / f"{n}.pt").exists())
-DEFAULT_METHOD = "guided-sgm+fill"
+DEFAULT_METHOD = "msl+guided-sgm+fill"
 """What ``run`` and ``demo`` use: the method that measures best on the real photograph pairs with the
-projector on and off (README, "Which method"); today that is guided SGM with its holes filled."""
+projector on and off (README, "Which method"); today that is the classical fusion: structured light
+where it answers, guided SGM elsewhere, holes filled (with the projector off: guided SGM, filled)."""
 METHODS = (DEFAULT_METHOD,) + tuple(m for m in NETWORK_METHODS + CLASSICAL_METHODS if m != DEFAULT_METHOD)
 """Methods in order of preference: the first is the default. A path to a network checkpoint
 (``*.pt``, from ``monobino train``) is accepted wherever a method name is."""
