@@ -47,6 +47,7 @@ class ProceduralConfig:
     """Folder of photographs for those layers (PNG / JPEG / BMP / TIFF, read as images only);
     None: the sample photographs matplotlib ships (two)."""
 
+
 PHOTO_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 MIN_PHOTO_SIDE = 64
 """Smaller images (icons, test patterns) are not used as textures, pixels."""
