@@ -1,8 +1,9 @@
 """Choose a network's GRU iterations at inference on held-out generated data (never on real pairs).
 
 Validation data: procedural pairs (seeds from 900000, passive and speckled right images, hints from
-degraded GT; ``--photo-probability`` textures that share of their layers with held-out photographs) and simulated rooms (seeds 2000-2009, `half` preset, projector on and off), none of them
-seen in training. Prints Bad2 (%, pooled over pixels) per iteration count; last line
+degraded GT; ``--photo-probability`` textures that share of their layers with held-out photographs)
+and simulated rooms (seeds 2000-2009, `half` preset, projector on and off), none of them seen in
+training. Prints Bad2 (%, pooled over pixels) per iteration count; last line
 ``best_iters=<n>``. Used to set ``test_iters`` of a bundled model (see its model card).
 
     .venv/bin/python benchmarks/network_iterations.py --method raft-om-g-cs [--iters 2 4 6 8 12]

@@ -242,10 +242,19 @@ def test_photo_textures_come_from_a_folder_of_images_only(tmp_path):
     (tmp_path / "c.pkl").write_bytes(b"\x80\x04K\x01.")  # not an image suffix: never opened
     (only,) = load_photos(str(tmp_path))
     np.testing.assert_array_equal(only, photo)
-    # Every textured layer shows the photograph: its colours, remixed, not a synthetic pattern's.
-    left, _, _ = render_layers(np.random.default_rng(3), ProceduralConfig(size=(64, 96), photos=str(tmp_path),
-                                                                          photo_probability=1.0, plain_probability=0.0))
-    assert left.std() > 0.1
+    # With photo_probability 1 every textured layer shows a photograph: from a folder holding one flat
+    # grey image, each layer is then flat (no gradient off its edges); synthetic patterns are not.
+    flat = tmp_path / "flat"
+    flat.mkdir()
+    cv2.imwrite(str(flat / "grey.png"), np.full((80, 120, 3), 128, np.uint8))
+
+    def median_gradient(photo_probability):
+        cfg = ProceduralConfig(size=(64, 96), photos=str(flat), photo_probability=photo_probability,
+                               plain_probability=0.0)
+        left = render_layers(np.random.default_rng(3), cfg)[0]
+        return float(np.median(np.abs(np.diff(left, axis=1))))
+
+    assert median_gradient(1.0) < 1e-6 < 1e-3 < median_gradient(0.0)
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(MonobinoError, match="no readable image"):
@@ -258,7 +267,8 @@ def test_a_short_run_on_procedural_pairs_learns_to_match(tmp_path, tiny_capture_
     from monobino.stereo.networks import network_disparity
     from monobino.training.procedural import ProceduralConfig, procedural_pair
 
-    held_out = [procedural_pair(10_000 + i, ProceduralConfig(max_disparity=(16.0,), photo_probability=0.0)) for i in range(3)]
+    held_out = [procedural_pair(10_000 + i, ProceduralConfig(max_disparity=(16.0,), photo_probability=0.0))
+                for i in range(3)]
 
     def epe(model):
         return np.mean([np.nanmean(np.abs(network_disparity(model, p.left, p.rights["passive"]) - p.disparity))

@@ -27,7 +27,8 @@ from monobino.structured_light import MSLConfig, MSLResult, msl_depth, prepare_r
 
 MODELS_DIR = Path(__file__).parent / "models"
 """The bundled trained networks, ``NAME.pt`` (see ``MODEL_CARD.md`` there)."""
-CLASSICAL_METHODS = ("msl+guided-sgm+fill", "msl+guided-sgm", "guided-sgm+fill", "guided-sgm", "sgbm+fill", "sgbm", "msl")
+CLASSICAL_METHODS = ("msl+guided-sgm+fill", "msl+guided-sgm", "guided-sgm+fill", "guided-sgm", "sgbm+fill", "sgbm",
+                     "msl")
 """The classical methods; ``msl+guided-sgm``: the structured light where it answers, guided SGM elsewhere
 (:func:`monobino.stereo.start.msl_guided_sgm_disparity`); ``+fill``: holes filled along the row
 (:func:`monobino.stereo.fill.fill_holes`)."""

@@ -35,7 +35,8 @@ TABLE1_RIGHTS = (("passive", "off"), ("speckled", "on"))
 class EvaluationConfig:
     """What ``monobino evaluate`` runs."""
 
-    methods: tuple[str, ...] = ("sgbm", "sgbm+fill", "msl", "guided-sgm", "guided-sgm+fill", "msl+guided-sgm+fill") + NETWORK_METHODS[::-1]
+    methods: tuple[str, ...] = ("sgbm", "sgbm+fill", "msl", "guided-sgm", "guided-sgm+fill",
+                                "msl+guided-sgm+fill") + NETWORK_METHODS[::-1]
     """Methods (rows of the tables): names (``+fill``: a classical matcher with its holes filled
     along the row, the dense peer of the networks) or network checkpoints (``*.pt``)."""
     table1_gt_fraction: float = 0.05

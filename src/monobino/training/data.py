@@ -120,7 +120,8 @@ class DatasetSource:
 def open_source(spec: str, seed: int = 0, cache: Path | None = None, msl: MSLConfig = MSLConfig(),
                 photos: Path | None = None):
     """``procedural`` or ``procedural:D`` (:mod:`monobino.training.procedural`; D: the largest
-    disparity; ``photos``: its folder of photographs, None: matplotlib's), ``sim:half`` / ``sim:full`` / ``sim:RIG.yaml`` (simulator on the fly), a dataset as ``KIND:PATH``
+    disparity; ``photos``: its folder of photographs, None: matplotlib's), ``sim:half`` / ``sim:full`` /
+    ``sim:RIG.yaml`` (simulator on the fly), a dataset as ``KIND:PATH``
     (:data:`monobino.datasets.READERS`: ``sceneflow:``, ``irs:``, ``kitti2015:``, …; ``captures:PATH``
     or just ``PATH`` is a folder of capture folders, with structured light run on them)."""
     from monobino.datasets import is_dataset_spec, open_dataset
