@@ -103,13 +103,14 @@ def _reference_sgm(left, right, nd, config):
                 L[y, x] = cost[y, x] + np.minimum(step, m + big) - m
         acc += L
     out = np.full((h, w), np.nan)
+    border = r + k // 2 if config.drop_border else 0  # the cost window must fit inside the right image
     for y in range(h):
         best_r = [min(range(min(nd, w - q)), key=lambda d: (acc[y, q + d, d], d)) for q in range(w)]
         for x in range(w):
             a = acc[y, x]
             bd = int(np.argmin(a))
             second = min((a[d] for d in range(nd) if abs(d - bd) > 1), default=np.inf)
-            if second - a[bd] < config.uniqueness * abs(second) or bd > x or abs(best_r[x - bd] - bd) > config.lr_max_diff:
+            if second - a[bd] < config.uniqueness * abs(second) or bd > x - border or abs(best_r[x - bd] - bd) > config.lr_max_diff:
                 continue
             sub = float(bd)
             if 0 < bd < nd - 1 and a[bd - 1] - 2 * a[bd] + a[bd + 1] > 0:
@@ -127,17 +128,23 @@ def test_guided_sgm_equals_a_numpy_reference_and_gsm_changes_only_what_hints_rea
     left = cv2.GaussianBlur(rng.random((18, 40)).astype(np.float32), (0, 0), 1.2)
     right = np.roll(left, -4, axis=1) + rng.normal(0, 0.01, left.shape).astype(np.float32)
     left[:, 20:] = cv2.GaussianBlur(left, (0, 0), 3.0)[:, 20:]  # a weaker texture on the right half
+    from dataclasses import replace
+
     cfg = GuidedSGMConfig()
-    fast = guided_sgm_disparity(left, right, 12, None, cfg)
-    want = _reference_sgm(left, right, 12, cfg)
-    np.testing.assert_array_equal(np.isnan(fast), np.isnan(want))
-    np.testing.assert_allclose(fast[np.isfinite(fast)], want[np.isfinite(want)], atol=1e-4)
-    assert np.isfinite(fast).mean() > 0.5
+    for c in (cfg, replace(cfg, drop_border=False)):
+        fast = guided_sgm_disparity(left, right, 12, None, c)
+        want = _reference_sgm(left, right, 12, c)
+        np.testing.assert_array_equal(np.isnan(fast), np.isnan(want))
+        np.testing.assert_allclose(fast[np.isfinite(fast)], want[np.isfinite(want)], atol=1e-4)
+        assert np.isfinite(fast).mean() > 0.5
+    # A match whose cost window (census radius 3 + block half-size 2) reaches past the right image's
+    # left edge is dropped: at the true 4 px, columns 0..8; without the check, columns from 4 answer.
+    assert np.isnan(guided_sgm_disparity(left, right, 12, None, cfg)[:, :9]).all()
+    assert np.isfinite(guided_sgm_disparity(left, right, 12, None, replace(cfg, drop_border=False))[:, 4:9]).mean() > 0.5
     # A hint everywhere at a wrong disparity pulls the answer there: GSM reaches the volume.
     hints = np.full(left.shape, 8.0, np.float32)
     pulled = guided_sgm_disparity(left, right, 12, hints, cfg)
     assert np.nanmedian(np.abs(pulled[:, 12:] - 8)) < 0.5
-    from dataclasses import replace
 
     from monobino.errors import MonobinoError
 

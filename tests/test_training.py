@@ -303,7 +303,8 @@ def test_init_weights_start_a_run_from_a_model_file(tmp_path, tiny_capture_dir):
                               network=dataclasses.replace(RAFT_PRESETS["tiny"], start="classical",
                                                           start_matcher="guided-sgm", start_gate=True),
                               init_weights=tmp_path / "zero_start.pt", export_half=False)
-    trained = load_model(train(cfg, progress=False)).state_dict()
+    classical = train(cfg, progress=False)
+    trained = load_model(classical).state_dict()
     # The file's layers are taken (a 1e-9 learning rate barely moves them); the new start gates begin at zero.
     for k, v in source.state_dict().items():
         torch.testing.assert_close(trained[k], v, atol=1e-6, rtol=0)
@@ -312,6 +313,12 @@ def test_init_weights_start_a_run_from_a_model_file(tmp_path, tiny_capture_dir):
 
     torch.testing.assert_close(trained["start_gate_head.bias"], torch.full((2,), GATE_START_LOGIT / GATE_SCALE),
                                atol=1e-6, rtol=0)  # the gate starts mostly open
+    # The other way: a zero-start network from the classical-start file takes all but its start layers.
+    back = load_model(train(dataclasses.replace(cfg, out=tmp_path / "run3", network=RAFT_PRESETS["tiny"],
+                                                init_weights=classical), progress=False)).state_dict()
+    assert not any(k.startswith("start_") for k in back)
+    for k, v in back.items():
+        torch.testing.assert_close(v, trained[k], atol=1e-6, rtol=0)
     save_model(tmp_path / "psmnet.pt", build_model(PSMNET_PRESETS["tiny"]))
     with pytest.raises(MonobinoError, match="holds another network"):
         train(dataclasses.replace(cfg, out=tmp_path / "run2", init_weights=tmp_path / "psmnet.pt"), progress=False)

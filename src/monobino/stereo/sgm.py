@@ -67,6 +67,12 @@ class GuidedSGMConfig:
     none at full size either. The narrow band makes the fine level's checks easy to pass."""
     band_margin: int = 2
     """The band spans the coarse answers of the 3×3 coarse neighbours, widened by this many pixels."""
+    drop_border: bool = True
+    """Drop a match whose cost window (census radius plus half the block) reaches past the right
+    image's left edge: there the window sees replicated border pixels, and such matches are often
+    wrong. (On generated data, Bad2 of ``msl+guided-sgm+fill`` without → with the check: 20 training
+    rooms 12.39 → 10.96% with the projector on, 69.08 → 68.47% off; 24 procedural pairs
+    10.36 → 9.70% passive, 13.43 → 13.19% speckled.)"""
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
@@ -426,9 +432,10 @@ def _band_sweeps(cost, lo, grey, p1, p2, edge_scale):
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def _select(acc, lo, nd, uniqueness, lr_max_diff):
+def _select(acc, lo, nd, uniqueness, lr_max_diff, border):
     """Winner-take-all with a uniqueness test, a left-right check and a parabola subpixel fit, over
-    each pixel's band of ``acc`` (lo = 0 and a band of nd: the whole range).
+    each pixel's band of ``acc`` (lo = 0 and a band of nd: the whole range). A match less than
+    ``border`` pixels inside the right image's left edge is dropped.
 
     The winners are found with vectorised minima of packed int32 keys ``(cost + 2^15) << 10 | k``
     (the smallest cost, then the smallest k), not with branches. A winner at the edge of its band,
@@ -463,7 +470,7 @@ def _select(acc, lo, nd, uniqueness, lr_max_diff):
                 second = min(second, v)
             if second - best < uniqueness * abs(second):
                 continue
-            if bd > x:
+            if bd > x - border:
                 continue
             sub = np.float32(bd)
             if 0 < bk < nk - 1:
@@ -593,14 +600,15 @@ def _match(left, right, nd, hints, config, lo):
     p1, p2 = np.int16(round(config.p1 * COST_SCALE)), np.int16(round(config.p2 * COST_SCALE))
     edge = np.float32(config.edge_scale)
     uniqueness, lr = np.float32(config.uniqueness), np.float32(config.lr_max_diff)
+    border = np.int32(r + br if config.drop_border else 0)
     if lo is not None:
         cost = np.empty((left.shape[0], left.shape[1], BAND), np.int16)
         _band_costs(cl, cr, hints, lo, nd, half, br, mult, lam, sigma, cost)
-        return _select(_band_sweeps(cost, lo, left, p1, p2, edge), lo, nd, uniqueness, lr)
+        return _select(_band_sweeps(cost, lo, left, p1, p2, edge), lo, nd, uniqueness, lr, border)
     # One (H, W, D) int16 volume: the sum of the 8 paths' costs. Matching costs are computed on the
     # fly, row by row, in each of the two sweeps.
     with _path_sum_buffer((left.shape[0], left.shape[1], nd)) as acc:
         acc[:] = 0
         _sweep(cl, cr, left, hints, nd, half, br, mult, lam, sigma, p1, p2, edge, 1, True, acc)
         _sweep(cl, cr, left, hints, nd, half, br, mult, lam, sigma, p1, p2, edge, -1, False, acc)
-        return _select(acc, np.zeros(left.shape, np.int32), nd, uniqueness, lr)
+        return _select(acc, np.zeros(left.shape, np.int32), nd, uniqueness, lr, border)

@@ -116,15 +116,17 @@ def _resume(state: TrainState, cfg: TrainConfig, ckpt_path: Path) -> None:
 
 
 def _init_from(state: TrainState, cfg: TrainConfig) -> None:
-    # Settings that do not change the layers (iterations) may differ. Layers the file lacks keep their
-    # initialisation (e.g. a classical start's gates, zero: the model starts as the one it comes from).
+    # Settings that do not change the layers (iterations) may differ. Only a classical start's own
+    # layers may be on one side alone: the model lacks them (a zero-start network from a classical-start
+    # file: dropped) or the file does (they keep their initialisation; gates at zero start the model as
+    # the one it comes from).
     ckpt = read_checkpoint(cfg.init_weights)
     try:
         missing, unexpected = state.model.load_state_dict(
             {k: v.float() if v.is_floating_point() else v for k, v in ckpt["state_dict"].items()}, strict=False)
     except RuntimeError:
         missing, unexpected = [], ["(a layer of another shape)"]
-    if unexpected or any(not k.startswith("start_") for k in missing):
+    if any(not k.startswith("start_") for k in [*missing, *unexpected]):
         raise MonobinoError(f"--init-weights: {cfg.init_weights} holds another network ({ckpt['config']}); "
                             "pass its --network settings")
 
