@@ -249,10 +249,10 @@ def test_a_guided_sgm_start_fills_the_structured_lights_holes_with_sgm():
     dense = np.full(left.shape, np.nan, np.float32)
     dense[:, 60:100] = 6.25  # structured light answers on a band only (a quarter of the pixels)
     start, valid = classical_start(left, right, 32, dense, matcher="guided-sgm")
-    sgm = guided_sgm_disparity(left, right, 32)
+    sgm = guided_sgm_disparity(left, right, 32, dense)
     np.testing.assert_array_equal(start[:, 60:100], dense[:, 60:100])  # d'_m wherever it answers
     outside = np.isfinite(sgm) & ~np.isfinite(dense)
-    np.testing.assert_array_equal(start[outside], sgm[outside])  # SGM elsewhere
+    np.testing.assert_array_equal(start[outside], sgm[outside])  # SGM guided by all of d'_m elsewhere
     np.testing.assert_array_equal(valid, np.isfinite(dense) | np.isfinite(sgm))
     assert np.isfinite(start).all() and np.median(np.abs(start[:, 40:] - 6)) < 0.3
     # The classical method msl+guided-sgm+fill is that start, from the pipeline's matcher entry.

@@ -281,3 +281,22 @@ def test_band_costs_are_the_full_cost_volume_at_each_pixels_band():
                 np.int32(round(COST_SCALE / (25 * 48) * 65536)), np.float32(5), np.float32(1), got)
     want = np.take_along_axis(want_volume, lo[..., None] + np.arange(BAND), axis=-1)
     np.testing.assert_array_equal(got, want)
+
+
+def test_the_classical_fusion_guides_sgm_by_all_of_the_structured_light():
+    """msl+guided-sgm guides SGM by the whole d'_m, not the 10% sample: better where d'_m is absent."""
+    from monobino.stereo.fill import fill_holes
+    from monobino.stereo.start import msl_guided_sgm_disparity
+    from monobino.training.procedural import ProceduralConfig, procedural_pair
+
+    bad = {True: [], False: []}
+    for seed in range(3):
+        p = procedural_pair(seed, ProceduralConfig())
+        dense = p.msl_hints["speckled"]
+        hints = sample_hints(dense, 0.1, 0)
+        for dense_guidance in bad:
+            d = msl_guided_sgm_disparity(rgb_to_grey(p.left), p.rights["speckled"], 128, dense, hints,
+                                         dense_guidance=dense_guidance)
+            np.testing.assert_array_equal(d[np.isfinite(dense)], dense[np.isfinite(dense)])
+            bad[dense_guidance].append(disparity_metrics(fill_holes(d), p.disparity).bad_2)
+    assert np.mean(bad[True]) < 0.85 * np.mean(bad[False]), bad  # measured 9.3 vs 12.3

@@ -24,9 +24,14 @@ START_MATCHERS = ("sgbm", "guided-sgm")
 
 def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: int,
                              dense_hints: np.ndarray | None = None, hints: np.ndarray | None = None,
-                             sgm: GuidedSGMConfig = GuidedSGMConfig()) -> np.ndarray:
+                             sgm: GuidedSGMConfig = GuidedSGMConfig(), dense_guidance: bool = True) -> np.ndarray:
     """Classical fusion (method ``msl+guided-sgm``): the structured light's ``d'_m`` where it answers,
-    guided SGM with the hints everywhere else; plain SGM where neither is given (projector off).
+    guided SGM everywhere else; plain SGM where neither is given (projector off).
+
+    Guided SGM is guided by all of ``d'_m`` (``dense_guidance``), not only by the sparse hints: on
+    generated data that cut Bad2 of ``msl+guided-sgm+fill`` from 10.96 to 10.20% (20 training rooms,
+    projector on) and from 13.15 to 10.05% (24 procedural pairs with the paper's speckles) against
+    the 10% sample that ``guided-sgm`` and the networks get.
 
     Args:
         left: (H, W) float32 in [0, 1], rectified left image (RGB as grey).
@@ -35,11 +40,13 @@ def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparitie
         dense_hints: (H, W) float32 dense ``d'_m`` in the rectified left view, pixels, NaN = none.
         hints: (H, W) float32 sparse hints for guided SGM, pixels, NaN = none.
         sgm: guided SGM's settings.
+        dense_guidance: guide SGM by ``dense_hints`` where given (False: by ``hints``).
 
     Returns:
         (H, W) float32 disparity, pixels, NaN = none.
     """
-    base = guided_sgm_disparity(left, right, num_disparities, hints, sgm)
+    guide = dense_hints if dense_guidance and dense_hints is not None else hints
+    base = guided_sgm_disparity(left, right, num_disparities, guide, sgm)
     if dense_hints is None:
         return base
     return np.where(np.isfinite(dense_hints), dense_hints, base).astype(np.float32)
