@@ -283,7 +283,9 @@ def test_a_short_run_on_procedural_pairs_learns_to_match(tmp_path, tiny_capture_
     before = epe(build_model(cfg.network).eval())
     model_path = train(cfg, progress=False)
     after = epe(load_model(model_path))
-    assert after < 0.6 * before, (before, after)
+    # Measured after / before: 0.44-0.63 over seeds 0-3 and two CPUs (float rounding differs between
+    # vector units, and 150 steps at this rate amplify it); an untrained or broken trainer stays near 1.
+    assert after < 0.7 * before, (before, after)
     # The checkpoint trained here runs through ``monobino run``, dense and finite.
     from monobino.cli import main
     from monobino.io.images import read_pfm
