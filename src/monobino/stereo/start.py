@@ -40,12 +40,16 @@ def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparitie
         dense_hints: (H, W) float32 dense ``d'_m`` in the rectified left view, pixels, NaN = none.
         hints: (H, W) float32 sparse hints for guided SGM, pixels, NaN = none.
         sgm: guided SGM's settings.
-        dense_guidance: guide SGM by ``dense_hints`` where given (False: by ``hints``).
+        dense_guidance: guide SGM by ``dense_hints``, and by ``hints`` where it has none (the
+            pipeline's hints are a sample of it; other hints, e.g. from GT, add to it); False: by
+            ``hints`` only.
 
     Returns:
         (H, W) float32 disparity, pixels, NaN = none.
     """
-    guide = dense_hints if dense_guidance and dense_hints is not None else hints
+    guide = hints
+    if dense_guidance and dense_hints is not None:
+        guide = dense_hints if hints is None else np.where(np.isfinite(dense_hints), dense_hints, hints)
     base = guided_sgm_disparity(left, right, num_disparities, guide, sgm)
     if dense_hints is None:
         return base
