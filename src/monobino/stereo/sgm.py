@@ -70,9 +70,9 @@ class GuidedSGMConfig:
     drop_border: bool = True
     """Drop a match whose cost window (census radius plus half the block) reaches past the right
     image's left edge: there the window sees replicated border pixels, and such matches are often
-    wrong. (On generated data, Bad2 of ``msl+guided-sgm+fill`` without → with the check: 20 training
-    rooms 12.39 → 10.96% with the projector on, 69.08 → 68.47% off; 24 procedural pairs
-    10.36 → 9.70% passive, 13.43 → 13.19% speckled.)"""
+    wrong. (On generated data, Bad2 of ``msl+guided-sgm+fill`` without → with the check, guided by the
+    10% hint sample: 20 training rooms 12.39 → 10.96% with the projector on, 69.08 → 68.47% off;
+    24 procedural pairs 10.36 → 9.70% passive, 13.43 → 13.19% speckled.)"""
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
