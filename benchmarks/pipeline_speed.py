@@ -30,7 +30,9 @@ def child(capture_dir: str, method: str, frames: int) -> None:
     from monobino.io.capture import read_capture
     from monobino.io.results import write_result
     from monobino.pipeline import DepthStream
+    from monobino.threads import configure_threads
 
+    configure_threads()  # as `monobino run` does (MONOBINO_THREADS or the CPUs this process may use)
     cap = read_capture(capture_dir)
     stream = DepthStream(cap.rig, cap.reference, method)
     rows = []
