@@ -115,6 +115,7 @@ def test_training_resumes_from_its_checkpoint(tiny_capture_dir, tmp_path):
     train(cfg, progress=False)
     # Resuming restores the weights, the optimiser's moments and the schedule exactly.
     ckpt = read_checkpoint(tmp_path / "run" / "checkpoint.pt")
+    assert (ckpt["guided"], ckpt["mix"]) == (cfg.hints.guided, cfg.mix)  # read as model.pt's when run
     state = _build(cfg, torch.device("cpu"))
     _resume(state, cfg, tmp_path / "run" / "checkpoint.pt")
     assert state.step == 4
@@ -283,8 +284,9 @@ def test_a_short_run_on_procedural_pairs_learns_to_match(tmp_path, tiny_capture_
     before = epe(build_model(cfg.network).eval())
     model_path = train(cfg, progress=False)
     after = epe(load_model(model_path))
-    # Measured after / before: 0.44-0.63 over seeds 0-3 and two CPUs (float rounding differs between
-    # vector units, and 150 steps at this rate amplify it); an untrained or broken trainer stays near 1.
+    # Measured after / before: 0.44-0.63 over seeds 0-3 on one CPU, and seed 0 gave 0.63 here but under
+    # 0.6 on another (float rounding differs between vector units, and 150 steps at this rate amplify
+    # it); an untrained or broken trainer stays near 1.
     assert after < 0.7 * before, (before, after)
     # The checkpoint trained here runs through ``monobino run``, dense and finite.
     from monobino.cli import main

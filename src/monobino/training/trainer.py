@@ -147,8 +147,10 @@ def _data(cfg: TrainConfig, rank: int, step: int):
 
 
 def _save_checkpoint(state: TrainState, cfg: TrainConfig, path: Path, seconds: float) -> None:
+    # "guided" as in model.pt: a checkpoint passed as --method gets hints only if it was trained with them.
     save_model(path, state.model, {"optimizer": state.optimizer.state_dict(), "scheduler": state.scheduler.state_dict(),
-                                   "step": state.step, "seconds": seconds, "resume_key": cfg.resume_key()})
+                                   "step": state.step, "seconds": seconds, "resume_key": cfg.resume_key(),
+                                   "guided": cfg.hints.guided, "mix": cfg.mix})
 
 
 def _export(state: TrainState, cfg: TrainConfig, path: Path) -> None:
