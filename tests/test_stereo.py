@@ -131,16 +131,18 @@ def test_guided_sgm_equals_a_numpy_reference_and_gsm_changes_only_what_hints_rea
     from dataclasses import replace
 
     cfg = GuidedSGMConfig()
-    for c in (cfg, replace(cfg, drop_border=False)):
-        fast = guided_sgm_disparity(left, right, 12, None, c)
+    fast = {}
+    for drop in (True, False):
+        c = replace(cfg, drop_border=drop)
+        fast[drop] = guided_sgm_disparity(left, right, 12, None, c)
         want = _reference_sgm(left, right, 12, c)
-        np.testing.assert_array_equal(np.isnan(fast), np.isnan(want))
-        np.testing.assert_allclose(fast[np.isfinite(fast)], want[np.isfinite(want)], atol=1e-4)
-        assert np.isfinite(fast).mean() > 0.5
+        np.testing.assert_array_equal(np.isnan(fast[drop]), np.isnan(want))
+        np.testing.assert_allclose(fast[drop][np.isfinite(fast[drop])], want[np.isfinite(want)], atol=1e-4)
+        assert np.isfinite(fast[drop]).mean() > 0.5
     # A match whose cost window (census radius 3 + block half-size 2) reaches past the right image's
     # left edge is dropped: at the true 4 px, columns 0..8; without the check, columns from 4 answer.
-    assert np.isnan(guided_sgm_disparity(left, right, 12, None, cfg)[:, :9]).all()
-    assert np.isfinite(guided_sgm_disparity(left, right, 12, None, replace(cfg, drop_border=False))[:, 4:9]).mean() > 0.5
+    assert np.isnan(fast[True][:, :9]).all()
+    assert np.isfinite(fast[False][:, 4:9]).mean() > 0.5
     # A hint everywhere at a wrong disparity pulls the answer there: GSM reaches the volume.
     hints = np.full(left.shape, 8.0, np.float32)
     pulled = guided_sgm_disparity(left, right, 12, hints, cfg)
