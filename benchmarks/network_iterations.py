@@ -59,19 +59,22 @@ def main() -> None:
     ckpt = read_checkpoint(path)
     guided = bool(ckpt.get("guided", True))
     model = model_from_checkpoint(ckpt)
-    sums = {n: MetricSums() for n in args.iters}
+    # A network without GRU iterations (PSMNet) is measured once, under the first count.
+    iters = args.iters if hasattr(model.config, "test_iters") else args.iters[:1]
+    sums = {n: MetricSums() for n in iters}
     cfg = PipelineConfig()
     with torch.no_grad():
         for k, (left, right, gt, dense, nd) in enumerate(_pairs(args.procedural, args.rooms, args.photo_probability)):
             hints = sample_hints(dense, cfg.hint_fraction, k) if dense is not None and guided else None
             start, start_valid = network_start(model.config, rgb_to_grey(left), right, nd, dense, hints)
-            for n in args.iters:
-                model.config = dataclasses.replace(model.config, test_iters=n)
+            for n in iters:
+                if hasattr(model.config, "test_iters"):
+                    model.config = dataclasses.replace(model.config, test_iters=n)
                 sums[n].add(network_disparity(model, left, right, hints, "cpu", start, start_valid), gt)
-    for n in args.iters:
+    for n in iters:
         r = sums[n].result()
         print(f"iters={n:3d}  Bad2 {r.bad_2:6.2f} %  EPE {r.epe:6.3f} px")
-    best = min(args.iters, key=lambda n: sums[n].result().bad_2)
+    best = min(iters, key=lambda n: sums[n].result().bad_2)
     print(f"best_iters={best}")
 
 

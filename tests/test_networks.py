@@ -287,3 +287,22 @@ def test_the_classical_start_uses_structured_light_where_it_answers():
     np.testing.assert_array_equal(valid, np.isfinite(dense))
     dense[:, 2:] = np.nan  # too few structured-light pixels: SGBM gives the start
     np.testing.assert_array_equal(classical_start(left, right, 32, dense)[0], sgbm_start)
+
+
+def test_the_bundled_psmnet_follows_sparse_hints_on_a_held_out_procedural_pair():
+    from monobino.evaluation.metrics import disparity_metrics
+    from monobino.pipeline import MODELS_DIR
+    from monobino.reproject import sample_hints
+    from monobino.training.procedural import ProceduralConfig, procedural_pair
+
+    model = load_model(MODELS_DIR / "psmnet-om-g.pt").eval()
+    pair = procedural_pair(900_000, ProceduralConfig())  # a validation seed, never trained on
+    hints = sample_hints(pair.disparity, 0.05, 0)
+    with torch.no_grad():
+        guided = disparity_metrics(network_disparity(model, pair.left, pair.rights["speckled"], hints, "cpu"),
+                                   pair.disparity)
+        blind = disparity_metrics(network_disparity(model, pair.left, pair.rights["speckled"], None, "cpu"),
+                                  pair.disparity)
+    # 5% of the GT as hints (Table 1's protocol): measured 4.8% Bad2, 0.61 px; without them it has not
+    # learned to match yet (91%).
+    assert guided.bad_2 < 10 and guided.epe < 1.2 and guided.bad_2 < 0.2 * blind.bad_2, (guided, blind)
