@@ -303,6 +303,6 @@ def test_the_bundled_psmnet_follows_sparse_hints_on_a_held_out_procedural_pair()
                                    pair.disparity)
         blind = disparity_metrics(network_disparity(model, pair.left, pair.rights["speckled"], None, "cpu"),
                                   pair.disparity)
-    # 5% of the GT as hints (Table 1's protocol): measured 4.5% Bad2, 0.59 px; without them it has not
-    # learned to match yet (91%).
+    # 5% of the GT as hints (Table 1's protocol): measured 4.2% Bad2, 0.58 px; without them it has not
+    # learned to match yet (80%).
     assert guided.bad_2 < 10 and guided.epe < 1.2 and guided.bad_2 < 0.2 * blind.bad_2, (guided, blind)
