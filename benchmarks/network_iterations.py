@@ -60,7 +60,8 @@ def main() -> None:
     guided = bool(ckpt.get("guided", True))
     model = model_from_checkpoint(ckpt)
     # A network without GRU iterations (PSMNet) is measured once, under the first count.
-    iters = args.iters if hasattr(model.config, "test_iters") else args.iters[:1]
+    has_iters = hasattr(model.config, "test_iters")
+    iters = args.iters if has_iters else args.iters[:1]
     sums = {n: MetricSums() for n in iters}
     cfg = PipelineConfig()
     with torch.no_grad():
@@ -68,7 +69,7 @@ def main() -> None:
             hints = sample_hints(dense, cfg.hint_fraction, k) if dense is not None and guided else None
             start, start_valid = network_start(model.config, rgb_to_grey(left), right, nd, dense, hints)
             for n in iters:
-                if hasattr(model.config, "test_iters"):
+                if has_iters:
                     model.config = dataclasses.replace(model.config, test_iters=n)
                 sums[n].add(network_disparity(model, left, right, hints, "cpu", start, start_valid), gt)
     for n in iters:
