@@ -89,3 +89,30 @@ def test_importing_monobino_puts_numpy_blas_on_one_thread():
     if out.returncode != 0 and ("StopIteration" in out.stderr or "IndexError" in out.stderr):
         pytest.skip("numpy is not linked against OpenBLAS here")
     assert out.stdout.strip() == "1", out.stderr
+
+
+def test_the_structured_lights_weak_matches_guide_the_fusion_only_with_the_projector_on():
+    from monobino.io.images import rgb_to_grey
+    from monobino.pipeline import msl_guide, msl_hints, rig_disparity_range
+    from monobino.rig import rectification
+    from monobino.stereo.fill import fill_holes
+    from monobino.stereo.start import msl_guided_sgm_disparity
+
+    rig = preset("half")
+    rect = rectification(rig)
+    nd = rig_disparity_range(rect)
+    cap = simulate_capture(rig, 7)  # neither a training nor a test seed
+    gt = rect.rectify_rgb_map(cap.gt.disparity)
+    left, right = rgb_to_grey(rect.rectify_rgb(cap.rgb)), rect.rectify_ir(cap.ir)
+    _, dense, msl = msl_hints(cap.ir, cap, rect)
+    guide = msl_guide(msl, rig, rect)
+    assert np.isfinite(guide).sum() > np.isfinite(dense).sum()  # the weak matches add to d'_m
+    g = np.isfinite(gt)
+
+    def bad2(d):
+        return np.mean(~(np.abs(fill_holes(d) - gt)[g] <= 2))
+
+    # Measured: 8.97 -> 7.53% Bad2.
+    assert bad2(msl_guided_sgm_disparity(left, right, nd, dense, guide=guide)) < 0.9 * bad2(
+        msl_guided_sgm_disparity(left, right, nd, dense))
+    assert msl_hints(cap.ir_off, cap, rect)[2].guide_depth_m is None  # no dots seen: no guide

@@ -328,3 +328,23 @@ def test_a_tilted_reference_wall_gives_the_same_depth_once_the_rig_knows_its_pla
     again = load_rig(path)
     np.testing.assert_allclose(again.reference_normal, n / np.linalg.norm(n), atol=1e-12)
     assert again.reference_distance_m == 0.85
+
+
+def test_hysteresis_adds_weak_matches_next_to_strong_ones_and_none_without_the_projector():
+    from monobino.structured_light import MSLConfig
+
+    rig = preset("half")
+    cap = simulate_capture(rig, 5)  # a simulated room, neither a training nor a test seed
+    gt = depth_to_msl_disparity(cap.gt.depth_ir_m, rig.msl_baseline_m, rig.ir.fx, rig.reference_distance_m)
+    strict_cfg = MSLConfig(weak_uniqueness=MSLConfig().uniqueness)  # hysteresis off
+    for ir, projector in ((cap.ir, True), (cap.ir_off, False)):
+        strict = msl_depth(ir, cap.reference, rig, strict_cfg)
+        both = msl_depth(ir, cap.reference, rig)
+        assert not (strict.valid & ~both.valid).any()  # every strong match is kept
+        new = both.valid & ~strict.valid
+        if projector:
+            # Measured: 0.568 -> 0.649 of the pixels, 14% of the new ones off by more than 1 px.
+            assert both.density >= strict.density + 0.05
+            assert np.mean(~(np.abs(both.disparity[new] - gt[new]) <= 1.0)) < 0.25
+        else:
+            assert not new.any()  # weak matches alone (texture, no dots) are dropped

@@ -149,8 +149,18 @@ def msl_hints(ir: np.ndarray, capture: Capture, rect: Rectification, config: MSL
     return z_rect, depth_to_disparity(z_rect, rect.baseline_m, rect.focal_px), msl
 
 
+def msl_guide(msl: MSLResult, rig: Rig, rect: Rectification) -> np.ndarray | None:
+    """The structured light's guide for stereo (:attr:`MSLResult.guide_depth_m`: its depths and its
+    weak matches) as disparity in the rectified left view, pixels, NaN = none; None without one."""
+    if msl.guide_depth_m is None:
+        return None
+    z = ir_depth_to_rgb(msl.guide_depth_m, rig, K_rect=rect.K, R_rect_from_rgb=rect.R_rect_from_rgb)
+    return depth_to_disparity(z, rect.baseline_m, rect.focal_px)
+
+
 def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.ndarray, num_disparities: int,
-                    config: PipelineConfig = PipelineConfig(), dense_hints: np.ndarray | None = None) -> np.ndarray:
+                    config: PipelineConfig = PipelineConfig(), dense_hints: np.ndarray | None = None,
+                    guide: np.ndarray | None = None) -> np.ndarray:
     """Run a stereo matcher (not ``msl``) on a rectified pair.
 
     Args:
@@ -163,13 +173,15 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
         config: settings.
         dense_hints: (H, W) float32 dense structured-light disparity ``d'_m`` (before sampling), for
             ``msl+guided-sgm`` and networks that start from a classical estimate; None: projector off.
+        guide: (H, W) float32 disparity that guides ``msl+guided-sgm``'s SGM beyond ``dense_hints``
+            (:func:`msl_guide`), None: none.
 
     Returns:
         (H, W) float32 disparity, pixels, NaN = none.
     """
     if method.endswith(FILL_SUFFIX):
         return fill_holes(match_rectified(method.removesuffix(FILL_SUFFIX), left, right, hints, num_disparities, config,
-                                          dense_hints))
+                                          dense_hints, guide))
     grey = rgb_to_grey(left)
     if is_network(method):
         from monobino.stereo.networks import network_disparity
@@ -186,7 +198,7 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
     if method == "guided-sgm":
         return guided_sgm_disparity(grey, right, num_disparities, hints, config.sgm)
     if method == "msl+guided-sgm":
-        return msl_guided_sgm_disparity(grey, right, num_disparities, dense_hints, hints, config.sgm)
+        return msl_guided_sgm_disparity(grey, right, num_disparities, dense_hints, hints, config.sgm, guide=guide)
     raise MonobinoError(f"--method: '{method}' is not a stereo matcher")
 
 
@@ -256,7 +268,8 @@ class DepthStream:
         else:
             left, right = rect.rectify_rgb(rgb), rect.rectify_ir(ir)
             lap("rectify")
-            disp_rect = match_rectified(self.method, left, right, hints, self.num_disparities, cfg, hint_dense)
+            guide = msl_guide(msl, rig, rect) if self.method.startswith("msl+") else None
+            disp_rect = match_rectified(self.method, left, right, hints, self.num_disparities, cfg, hint_dense, guide)
             lap("matcher")
         depth_rect = disparity_to_depth(disp_rect, rect.baseline_m, rect.focal_px)
         result = DepthResult(
