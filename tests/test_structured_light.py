@@ -330,21 +330,26 @@ def test_a_tilted_reference_wall_gives_the_same_depth_once_the_rig_knows_its_pla
     assert again.reference_distance_m == 0.85
 
 
-def test_hysteresis_adds_weak_matches_next_to_strong_ones_and_none_without_the_projector():
+def test_weak_matches_guide_without_changing_the_reported_depth_and_none_without_the_projector():
     from monobino.structured_light import MSLConfig
 
     rig = preset("half")
     cap = simulate_capture(rig, 5)  # a simulated room, neither a training nor a test seed
     gt = depth_to_msl_disparity(cap.gt.depth_ir_m, rig.msl_baseline_m, rig.ir.fx, rig.reference_distance_m)
-    strict_cfg = MSLConfig(weak_uniqueness=MSLConfig().uniqueness)  # hysteresis off
+    no_guide = MSLConfig(weak_uniqueness=MSLConfig().uniqueness)
     for ir, projector in ((cap.ir, True), (cap.ir_off, False)):
-        strict = msl_depth(ir, cap.reference, rig, strict_cfg)
-        both = msl_depth(ir, cap.reference, rig)
-        assert not (strict.valid & ~both.valid).any()  # every strong match is kept
-        new = both.valid & ~strict.valid
+        strict = msl_depth(ir, cap.reference, rig, no_guide)
+        res = msl_depth(ir, cap.reference, rig)
+        assert strict.guide_depth_m is None
+        np.testing.assert_array_equal(res.depth_m, strict.depth_m)  # the weak matches are not reported
         if projector:
-            # Measured: 0.568 -> 0.649 of the pixels, 14% of the new ones off by more than 1 px.
-            assert both.density >= strict.density + 0.05
-            assert np.mean(~(np.abs(both.disparity[new] - gt[new]) <= 1.0)) < 0.25
+            guide = np.isfinite(res.guide_depth_m)
+            assert not (res.valid & ~guide).any()  # the guide holds every reported depth
+            new = guide & ~res.valid
+            assert new.mean() > 0.05
+            d = depth_to_msl_disparity(res.guide_depth_m, rig.msl_baseline_m, rig.ir.fx, rig.reference_distance_m)
+            # Measured: 0.568 of the pixels reported, 0.656 in the guide; 87% of the added ones within a
+            # pixel (wrong matches would lie anywhere in the range).
+            assert np.mean(np.abs(d[new] - gt[new]) <= 1.0) > 0.6
         else:
-            assert not new.any()  # weak matches alone (texture, no dots) are dropped
+            assert res.guide_depth_m is None  # no dots seen, no guide

@@ -47,7 +47,7 @@ def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparitie
         guide: (H, W) float32 disparity, pixels, NaN = none: guides SGM (with ``dense_guidance``)
             where given, beyond ``dense_hints``, but is never an answer itself: the structured
             light's weak matches as well (:attr:`monobino.structured_light.MSLResult.guide_depth_m`).
-            On 20 training rooms (seeds 1020–1039) Bad2 10.89 → 9.11% with the projector on.
+            On 20 training rooms (seeds 1020–1039) Bad2 13.47 → 9.09% with the projector on.
 
     Returns:
         (H, W) float32 disparity, pixels, NaN = none.

@@ -57,18 +57,15 @@ class MSLConfig:
     and 0.4% (640×480) of the reported pixels are off by more than 1 px; matches with a margin below
     0.1 are wrong 40–60% of the time, above 0.5 under 0.1%."""
     weak_uniqueness: float = 0.05
-    """Hysteresis, as Canny's edges: a match whose margin is between this and ``uniqueness`` is kept
-    only in a blob (neighbours within ``speckle_range_px``) of at least ``weak_blob_size`` pixels
-    that also holds a match above ``uniqueness``; weak matches alone, or in small blobs (a
-    projector-off frame's texture), are dropped. At or above ``uniqueness``: off."""
-    weak_blob_size: int = 2000
-    """Smallest blob that keeps its weak matches, pixels at 1280×960 (scaled with the image area)."""
+    """Matches whose margin is between this and ``uniqueness`` are not reported, but guide stereo
+    (:attr:`MSLResult.guide_depth_m`), which checks them against the image pair: on simulated
+    training rooms (seeds 1020–1039, 640×480) 20–60% of them are off by more than 1 px, and as a
+    guide they cut Bad2 of ``msl+guided-sgm+fill`` from 13.47 to 9.09% with the projector on. At or
+    above ``uniqueness``: no guide."""
     weak_frame_share: float = 0.02
-    """Where at least this share of the pixels holds strong matches (the projector's dots are seen
-    in the frame), every weak match also goes into :attr:`MSLResult.guide_depth_m`: not a depth
-    to report (walls' disparity RMS 0.2 → 0.36 px), but a guide for stereo, which checks it against
-    the image pair. Below it (projector off, dots washed out) there is no guide: a frame without
-    dots still has weak matches on its texture, all of them wrong."""
+    """The guide is only made where at least this share of the pixels holds reported matches (the
+    projector's dots are seen in the frame): a frame without dots (projector off, washed out) still
+    has weak matches on its texture, nearly all of them wrong."""
     lr_tolerance: int = 1
     """Left–right check: the reference window's own best live match is within this many pixels (-1 = off)."""
     min_fill: float = 0.01
@@ -93,9 +90,9 @@ class MSLResult:
     valid: np.ndarray
     confidence: np.ndarray
     guide_depth_m: np.ndarray | None = None
-    """(H, W) float32 z-depth, metres, IR frame, NaN = none: the reported depths and every weak match
-    (:attr:`MSLConfig.weak_frame_share`), to guide a stereo matcher; None when the frame shows too
-    few dots."""
+    """(H, W) float32 z-depth, metres, IR frame, NaN = none: the reported depths and the weak matches
+    (:attr:`MSLConfig.weak_uniqueness`), to guide a stereo matcher; None when the frame shows too few
+    dots (:attr:`MSLConfig.weak_frame_share`)."""
 
     @property
     def density(self) -> float:
@@ -217,69 +214,6 @@ def remove_speckles(shift: np.ndarray, t_min: int, n_hyp: int, max_size: int, ma
     valid = fixed != -32768
     cv2.filterSpeckles(fixed, -32768, max_size, max(1, int(round(max_step_px * scale))))
     return valid & (fixed == -32768)
-
-
-def hysteresis(shift: np.ndarray, margin: np.ndarray, strong: float, max_step_px: float, min_size: int) -> np.ndarray:
-    """Which matches to keep: a strong match (margin at least ``strong``) always; a weak one only in a
-    blob of the shift map (4-neighbours within ``max_step_px``) of at least ``min_size`` pixels that
-    holds a strong match.
-
-    Args:
-        shift: (H, W) float32 shifts, pixels; NaN = none.
-        margin: (H, W) float32 uniqueness margins in [0, 1].
-        strong: margin of a match that is trusted alone.
-        max_step_px: neighbours closer than this belong to one blob, pixels.
-        min_size: smallest blob whose weak matches are kept, pixels.
-
-    Returns:
-        (H, W) bool, True for a kept match (False where ``shift`` is NaN).
-
-    >>> t = np.array([[1, 1, 1, np.nan, 5, 5, 5, np.nan, 8, 8]], np.float32)
-    >>> m = np.array([[0.1, 0.3, 0.1, 0, 0.1, 0.1, 0.1, 0, 0.3, 0.1]], np.float32)
-    >>> hysteresis(t, m, 0.2, 1.0, 3).astype(int).tolist()
-    [[1, 1, 1, 0, 0, 0, 0, 0, 1, 0]]
-    """
-    return _hysteresis(np.ascontiguousarray(shift, np.float32), np.ascontiguousarray(margin, np.float32),
-                       float(strong), float(max_step_px), int(min_size))
-
-
-@nb.njit(cache=True)
-def _hysteresis(shift, margin, strong, step, min_size):
-    H, W = shift.shape
-    keep = np.zeros((H, W), np.bool_)
-    seen = np.zeros((H, W), np.bool_)
-    stack = np.empty(H * W, np.int64)
-    blob = np.empty(H * W, np.int64)
-    for y0 in range(H):
-        for x0 in range(W):
-            if seen[y0, x0] or not np.isfinite(shift[y0, x0]):
-                continue
-            # Flood one blob, then keep all of it or only its strong matches.
-            seen[y0, x0] = True
-            stack[0] = y0 * W + x0
-            n, size, n_strong = 1, 0, 0
-            while n > 0:
-                n -= 1
-                i = stack[n]
-                blob[size] = i
-                size += 1
-                y, x = i // W, i % W
-                if margin[y, x] >= strong:
-                    n_strong += 1
-                t = shift[y, x]
-                for dy, dx in ((-1, 0), (1, 0), (0, -1), (0, 1)):
-                    yy, xx = y + dy, x + dx
-                    if 0 <= yy < H and 0 <= xx < W and not seen[yy, xx]:
-                        u = shift[yy, xx]
-                        if np.isfinite(u) and abs(u - t) <= step:
-                            seen[yy, xx] = True
-                            stack[n] = yy * W + xx
-                            n += 1
-            whole = n_strong > 0 and size >= min_size
-            for k in range(size):
-                y, x = blob[k] // W, blob[k] % W
-                keep[y, x] = whole or margin[y, x] >= strong
-    return keep
 
 
 @nb.njit(cache=True)
@@ -432,16 +366,15 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
                               config.lr_tolerance, config.min_fill)
     hl, wl = live_l.shape
     max_size = int(round(config.speckle_size * (hl * wl) / (1280 * 960)))
-    if max_size > 0:
-        shift[remove_speckles(shift, prep.t_min, prep.n_hyp, max_size, config.speckle_range_px)] = np.nan
     guide = None
     if weak < config.uniqueness:
         if np.mean(np.isfinite(shift) & (conf >= config.uniqueness)) >= config.weak_frame_share:
             guide = shift.copy()
-        min_size = int(round(config.weak_blob_size * (hl * wl) / (1280 * 960)))
-        shift[~hysteresis(shift, conf, config.uniqueness, config.speckle_range_px, min_size)] = np.nan
-        if max_size > 0:  # strong matches left alone by a dropped weak blob face the speckle filter again
-            shift[remove_speckles(shift, prep.t_min, prep.n_hyp, max_size, config.speckle_range_px)] = np.nan
+            if max_size > 0:
+                guide[remove_speckles(guide, prep.t_min, prep.n_hyp, max_size, config.speckle_range_px)] = np.nan
+        shift[conf < config.uniqueness] = np.nan
+    if max_size > 0:
+        shift[remove_speckles(shift, prep.t_min, prep.n_hyp, max_size, config.speckle_range_px)] = np.nan
     guide_depth = None if guide is None else _shift_to_depth(guide, conf.copy(), prep, rig, config, min_depth_m, (h, w))[1]
     conf[~np.isfinite(shift)] = 0.0
     d_m, depth, valid, conf = _shift_to_depth(shift, conf, prep, rig, config, min_depth_m, (h, w))
