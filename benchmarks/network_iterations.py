@@ -4,7 +4,9 @@ Validation data: procedural pairs (seeds from 900000, passive and speckled right
 degraded GT; ``--photo-probability`` textures that share of their layers with held-out photographs)
 and simulated rooms (seeds 2000-2009, `half` preset, projector on and off), none of them seen in
 training. Prints Bad2 (%, pooled over pixels) per iteration count; last line
-``best_iters=<n>``. Used to set ``test_iters`` of a bundled model (see its model card).
+``best_iters=<n>``. Used to set ``test_iters`` of a bundled model (see its model card), and to
+choose between runs: a passive network (mix O, no hints) on the procedural half only (``--rooms 0``),
+since with the projector off the rooms are plain walls where no passive matcher matches.
 
     .venv/bin/python benchmarks/network_iterations.py --method raft-om-g-cs [--iters 2 4 6 8 12]
 """
