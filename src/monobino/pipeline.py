@@ -150,8 +150,18 @@ def msl_hints(ir: np.ndarray, capture: Capture, rect: Rectification, config: MSL
 
 
 def msl_guide(msl: MSLResult, rig: Rig, rect: Rectification) -> np.ndarray | None:
-    """The structured light's guide for stereo (:attr:`MSLResult.guide_depth_m`: its depths and its
-    weak matches) as disparity in the rectified left view, pixels, NaN = none; None without one."""
+    """The structured light's guide for stereo, moved into the rectified RGB view.
+
+    Args:
+        msl: the structured-light result of the frame (IR frame).
+        rig: the device.
+        rect: its rectification.
+
+    Returns:
+        (H, W) float32 disparity in the rectified left view, pixels, NaN = none, of
+        :attr:`MSLResult.guide_depth_m` (its depths and its weak matches); None when the result has
+        no guide (projector off, too few dots).
+    """
     if msl.guide_depth_m is None:
         return None
     z = ir_depth_to_rgb(msl.guide_depth_m, rig, K_rect=rect.K, R_rect_from_rgb=rect.R_rect_from_rgb)
