@@ -311,7 +311,7 @@ def test_despeckling_the_right_image_helps_the_fusion_on_speckled_pairs_and_leav
     from monobino.training.procedural import ProceduralConfig, procedural_pair
 
     bad = {0: [], 7: []}
-    for seed in (900100, 900101, 900102):  # held-out procedural pairs (validation seeds)
+    for seed in (900100, 900101, 900102):  # held-out procedural pairs
         p = procedural_pair(seed, ProceduralConfig())
         grey, gt = rgb_to_grey(p.left), p.disparity
         g = np.isfinite(gt)
