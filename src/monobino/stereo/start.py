@@ -21,7 +21,8 @@ MIN_HINT_DENSITY = 0.2
 
 MIN_DOTS_SHARE = 0.02
 """The fusion takes the right image to carry the projector's dots where at least this share of the
-pixels has structured light (a projector-off frame: 0.00%)."""
+pixels has structured light (a projector-off frame: 0.00%); the structured light's own test, on its
+reported matches, is :attr:`monobino.structured_light.MSLConfig.weak_frame_share`."""
 
 START_MATCHERS = ("sgbm", "guided-sgm")
 """What gives the start where the structured light does not answer."""
@@ -49,8 +50,8 @@ def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparitie
         dense_guidance: guide SGM by ``dense_hints``, and by ``hints`` where it has none (the
             pipeline's hints are a sample of it; other hints, e.g. from GT, add to it); False: by
             ``hints`` only.
-        guide: (H, W) float32 disparity, pixels, NaN = none: guides SGM (with ``dense_guidance``)
-            where given, beyond ``dense_hints``, but is never an answer itself: the structured
+        guide: (H, W) float32 disparity, pixels, NaN = none: guides SGM (with ``dense_guidance``
+            and ``dense_hints``) where given, beyond ``dense_hints``, but is never an answer itself: the structured
             light's weak matches as well (:attr:`monobino.structured_light.MSLResult.guide_depth_m`).
             On 20 training rooms (seeds 1020–1039) Bad2 13.47 → 9.09% with the projector on.
         despeckle_px: where the projector's dots are in the right image (at least

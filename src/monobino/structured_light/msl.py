@@ -59,9 +59,9 @@ class MSLConfig:
     weak_uniqueness: float = 0.05
     """Matches whose margin is between this and ``uniqueness`` are not reported, but guide stereo
     (:attr:`MSLResult.guide_depth_m`), which checks them against the image pair: on simulated
-    training rooms (seeds 1020–1039, 640×480) 20–60% of them are off by more than 1 px, and as a
-    guide they cut Bad2 of ``msl+guided-sgm+fill`` from 13.47 to 9.09% with the projector on. At or
-    above ``uniqueness``: no guide."""
+    training rooms (seeds 1020–1039, 640×480) 8.1% of them are off by more than 1 px (2–26% per
+    room), and as a guide they cut Bad2 of ``msl+guided-sgm+fill`` from 13.47 to 9.09% with the
+    projector on. At or above ``uniqueness``: no guide."""
     weak_frame_share: float = 0.02
     """The guide is only made where at least this share of the pixels holds reported matches (the
     projector's dots are seen in the frame): a frame without dots (projector off, washed out) still
