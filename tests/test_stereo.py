@@ -304,22 +304,39 @@ def test_the_classical_fusion_guides_sgm_by_all_of_the_structured_light():
     assert np.mean(bad[True]) < 0.85 * np.mean(bad[False]), bad  # measured 9.3 vs 12.3
 
 
-def test_despeckling_the_right_image_helps_the_fusion_on_speckled_pairs_and_leaves_passive_ones_alone():
+def test_repairing_the_dots_helps_the_fusion_where_hints_are_sparse_and_leaves_passive_pairs_alone():
     from monobino.io.images import rgb_to_grey
+    from monobino.simulate.modified_right import modify_right
     from monobino.stereo.fill import fill_holes
-    from monobino.stereo.start import msl_guided_sgm_disparity
+    from monobino.stereo.start import MIN_DOTS_SHARE, msl_guided_sgm_disparity
+    from monobino.structured_light.detect import repair_dots
     from monobino.training.procedural import ProceduralConfig, procedural_pair
 
-    bad = {0: [], 7: []}
+    bad = {0: [], 5: []}
     for seed in (900100, 900101, 900102):  # held-out procedural pairs
         p = procedural_pair(seed, ProceduralConfig())
-        grey, gt = rgb_to_grey(p.left), p.disparity
+        grey, passive = rgb_to_grey(p.left), p.rights["passive"]
+        # LiDAR-like GT on the lower part (the KITTI case): the dots land only where it is.
+        rng = np.random.default_rng(seed)
+        h, w = p.disparity.shape
+        gt = np.where((rng.random((h, w)) < 0.3) & (np.arange(h)[:, None] > 0.35 * h), p.disparity, np.nan)
+        gt = gt.astype(np.float32)
+        dotted = modify_right(passive, gt, seed)
+        # The repair takes most of the dots away and barely touches an image without them.
+        added = np.abs(dotted - passive).mean()
+        assert np.abs(repair_dots(dotted) - passive).mean() < 0.4 * added  # measured 0.17-0.39x
+        assert np.abs(repair_dots(passive) - passive).mean() < 0.1 * added  # measured 0.04-0.08x
+        # Structured light on 3% of the GT, 0.6% of the pixels: SGM is almost unguided, the dots are noise to it.
+        dense = np.where(rng.random((h, w)) < 0.03, gt, np.nan).astype(np.float32)
+        assert np.isfinite(dense).mean() >= MIN_DOTS_SHARE
         g = np.isfinite(gt)
         for px in bad:
-            d = msl_guided_sgm_disparity(grey, p.rights["speckled"], 128, p.msl_hints["speckled"], despeckle_px=px)
+            d = msl_guided_sgm_disparity(grey, dotted, 128, dense, dot_repair_px=px)
             bad[px].append(np.mean(~(np.abs(fill_holes(d) - gt)[g] <= 2)))
-    # Measured: 9.70 -> 8.72% Bad2 (each pair better; a fourth, 900103, is worse: 9.46 -> 10.37).
-    assert np.mean(bad[7]) < 0.95 * np.mean(bad[0])
+    assert np.mean(bad[5]) < 0.8 * np.mean(bad[0]), bad  # measured 11.12 -> 7.46% Bad2
     # Without structured light (projector off) the right image is matched as it is.
-    off = [msl_guided_sgm_disparity(grey, p.rights["passive"], 128, None, despeckle_px=px) for px in (0, 7)]
+    off = [msl_guided_sgm_disparity(grey, passive, 128, None, dot_repair_px=px) for px in (0, 5)]
+    np.testing.assert_array_equal(off[0], off[1])
+    none = np.full_like(dense, np.nan)
+    off = [msl_guided_sgm_disparity(grey, passive, 128, none, dot_repair_px=px) for px in (0, 5)]
     np.testing.assert_array_equal(off[0], off[1])

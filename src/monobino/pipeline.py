@@ -87,12 +87,12 @@ class PipelineConfig:
     hint_grid: int = 1
     """Keep only the sampled hints on every n-th row and column: 8 reproduces the paper's protocol
     (only every 8th pixel reaches its 1/8 cost volume), to compare with its Table 2 like for like."""
-    despeckle_px: int = 0
-    """``msl+guided-sgm``: with the projector on, its SGM matches the right (IR) image after a grey
-    opening with a disc of this diameter, pixels, which removes the dots; 0 = off. Off by default:
-    measured with 7 px on generated data, it helps procedural pairs (with sparse, LiDAR-like hints
-    24.79 → 22.05% Bad2, with dense ones 9.54 → 8.16) but not the simulated rooms (60 training
-    rooms: 9.37 → 9.49 and 8.44 → 8.50), the device's own data (model card)."""
+    dot_repair_px: int = 5
+    """``msl+guided-sgm``: where the frame carries the projector's dots, its SGM matches the right (IR)
+    image with the detected dots painted over by a grey opening with a disc of this diameter,
+    pixels (:func:`monobino.structured_light.detect.repair_dots`); 0 = off. Measured on generated
+    data (model card): procedural pairs with dots and no hints 24.77 → 21.29% Bad2, with dense hints
+    9.54 → 9.43; 60 training rooms 8.75 → 8.71 on, off untouched."""
     min_depth_m: float = MIN_DEPTH_M
     """Nearest depth searched, metres: sets the stereo matchers' disparity range and the structured
     light's shift range."""
@@ -215,7 +215,7 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
         return guided_sgm_disparity(grey, right, num_disparities, hints, config.sgm)
     if method == "msl+guided-sgm":
         return msl_guided_sgm_disparity(grey, right, num_disparities, dense_hints, hints, config.sgm, guide=guide,
-                                        despeckle_px=config.despeckle_px)
+                                        dot_repair_px=config.dot_repair_px)
     raise MonobinoError(f"--method: '{method}' is not a stereo matcher")
 
 

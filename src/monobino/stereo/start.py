@@ -8,21 +8,23 @@ than the whole search.
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from monobino.stereo.fill import fill_holes
 from monobino.stereo.networks.config import PSMNetConfig, RAFTStereoConfig
 from monobino.stereo.sgbm import sgbm_disparity
 from monobino.stereo.sgm import GuidedSGMConfig, guided_sgm_disparity
+from monobino.structured_light.detect import repair_dots
 
 MIN_HINT_DENSITY = 0.2
 """``sgbm`` start: below this share of pixels with structured light, SGBM gives the whole start instead."""
 
-MIN_DOTS_SHARE = 0.02
+MIN_DOTS_SHARE = 0.001
 """The fusion takes the right image to carry the projector's dots where at least this share of the
-pixels has structured light (a projector-off frame: 0.00%); the structured light's own test, on its
-reported matches, is :attr:`monobino.structured_light.MSLConfig.weak_frame_share`."""
+pixels has structured light. Over 100 simulated training rooms (seeds 1000–1099, 640×480) the
+structured light answers on at most 0.024% of a projector-off frame and on at least 0.41% of a
+projector-on one; this lies between. (The structured light's own test, for its weak matches, is
+:attr:`monobino.structured_light.MSLConfig.weak_frame_share`.)"""
 
 START_MATCHERS = ("sgbm", "guided-sgm")
 """What gives the start where the structured light does not answer."""
@@ -31,7 +33,7 @@ START_MATCHERS = ("sgbm", "guided-sgm")
 def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: int,
                              dense_hints: np.ndarray | None = None, hints: np.ndarray | None = None,
                              sgm: GuidedSGMConfig = GuidedSGMConfig(), dense_guidance: bool = True,
-                             guide: np.ndarray | None = None, despeckle_px: int = 0) -> np.ndarray:
+                             guide: np.ndarray | None = None, dot_repair_px: int = 0) -> np.ndarray:
     """Classical fusion (method ``msl+guided-sgm``): the structured light's ``d'_m`` where it answers,
     guided SGM everywhere else; plain SGM where neither is given (projector off).
 
@@ -54,10 +56,11 @@ def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparitie
             and ``dense_hints``) where given, beyond ``dense_hints``, but is never an answer itself: the structured
             light's weak matches as well (:attr:`monobino.structured_light.MSLResult.guide_depth_m`).
             On 20 training rooms (seeds 1020–1039) Bad2 13.47 → 9.09% with the projector on.
-        despeckle_px: where the projector's dots are in the right image (at least
-            :data:`MIN_DOTS_SHARE` of the pixels have ``dense_hints``), SGM matches it after a grey
-            opening with a disc of this diameter, pixels: the dots are bright specks the RGB camera
-            does not see. 0: off.
+        dot_repair_px: where the right image carries the projector's dots (at least
+            :data:`MIN_DOTS_SHARE` of the pixels have ``dense_hints``), SGM matches it with the dots
+            painted over by a grey opening with a disc of this diameter, pixels
+            (:func:`monobino.structured_light.detect.repair_dots`): they are bright specks the RGB
+            camera does not see. 0: off.
 
     Returns:
         (H, W) float32 disparity, pixels, NaN = none.
@@ -66,9 +69,8 @@ def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparitie
     if dense_guidance and dense_hints is not None:
         dense = dense_hints if guide is None else np.where(np.isfinite(dense_hints), dense_hints, guide)
         sgm_guide = dense if hints is None else np.where(np.isfinite(dense), dense, hints)
-    if despeckle_px > 0 and dense_hints is not None and np.isfinite(dense_hints).mean() >= MIN_DOTS_SHARE:
-        disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (despeckle_px, despeckle_px))
-        right = cv2.morphologyEx(np.ascontiguousarray(right, np.float32), cv2.MORPH_OPEN, disc)
+    if dot_repair_px > 0 and dense_hints is not None and np.isfinite(dense_hints).mean() >= MIN_DOTS_SHARE:
+        right = repair_dots(right, dot_repair_px)
     base = guided_sgm_disparity(left, right, num_disparities, sgm_guide, sgm)
     if dense_hints is None:
         return base

@@ -81,6 +81,37 @@ def detect_dots(img: np.ndarray, dot_px: int = 3, k_noise: float = 2.0, rel_peak
     return ((th > k_noise * max(s, 1e-6)) & (th >= rel_peak * peak)).view(np.uint8)
 
 
+def repair_dots(img: np.ndarray, open_px: int = 5, k_noise: float = 4.0, grow_px: int = 1) -> np.ndarray:
+    """The image with the projector's dots painted over, for a matcher that compares it with an image
+    without them (the RGB camera has an IR-cut filter).
+
+    The pixels :func:`detect_dots` finds (at ``k_noise`` noise sigmas), grown by ``grow_px``, take the
+    value of the image's grey opening by a disc of ``open_px`` (what lies under and around a dot);
+    every other pixel is left as it is, so the texture between the dots survives.
+
+    Args:
+        img: (H, W) float32 in [0, 1].
+        open_px: diameter of the opening's disc, pixels (a little more than a dot).
+        k_noise: detection threshold in noise sigmas (stricter than the structured light's 2: a
+            passive image's own bright specks are mostly left alone).
+        grow_px: the detected dots are dilated by this many pixels (their faint rims).
+
+    Returns:
+        (H, W) float32 in [0, 1].
+
+    >>> img = np.full((32, 32), 0.3, np.float32); img[10, 12] = img[20, 5] = 0.9
+    >>> out = repair_dots(img)
+    >>> bool(np.abs(out - 0.3).max() < 1e-6)
+    True
+    """
+    f = np.ascontiguousarray(img, dtype=np.float32)
+    dots = detect_dots(f, k_noise=k_noise)
+    if grow_px > 0:
+        dots = cv2.dilate(dots, np.ones((2 * grow_px + 1, 2 * grow_px + 1), np.uint8))
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (open_px, open_px))
+    return np.where(dots > 0, cv2.morphologyEx(f, cv2.MORPH_OPEN, disc, borderType=cv2.BORDER_REPLICATE), f)
+
+
 def dot_density(binary: np.ndarray) -> float:
     """Dots per pixel of a binarised reference image: connected blobs over the image's area."""
     n, _ = cv2.connectedComponents(binary, connectivity=8)
