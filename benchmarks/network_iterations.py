@@ -20,7 +20,7 @@ import torch
 
 from monobino.evaluation.metrics import MetricSums
 from monobino.io.images import rgb_to_grey
-from monobino.pipeline import MODELS_DIR, NETWORK_METHODS, PipelineConfig, msl_hints, rig_disparity_range
+from monobino.pipeline import MODELS_DIR, NETWORK_METHODS, PipelineConfig, msl_guide, msl_hints, rig_disparity_range
 from monobino.reproject import sample_hints
 from monobino.rig import preset, rectification
 from monobino.simulate import simulate_capture
@@ -31,19 +31,20 @@ from monobino.training.procedural import ProceduralConfig, procedural_pair
 
 
 def _pairs(n_procedural: int, n_rooms: int, photo_probability: float):
-    """(left, right, gt, dense hints or None, search range) of the validation set."""
+    """(left, right, gt, dense hints or None, weak-match guide or None, search range) of the validation set."""
     for i in range(n_procedural):
         p = procedural_pair(900_000 + i, ProceduralConfig(photo_probability=photo_probability))
-        yield p.left, p.rights["passive"], p.disparity, None, 128
-        yield p.left, p.rights["speckled"], p.disparity, p.msl_hints["speckled"], 128
+        yield p.left, p.rights["passive"], p.disparity, None, None, 128
+        yield p.left, p.rights["speckled"], p.disparity, p.msl_hints["speckled"], None, 128
     rig = preset("half")
     rect = rectification(rig)
     for seed in range(2000, 2000 + n_rooms):
         cap = simulate_capture(rig, seed)
         gt = rect.rectify_rgb_map(cap.gt.disparity)
         for ir in (cap.ir, cap.ir_off):
-            dense = msl_hints(ir, cap, rect)[1]
-            yield rect.rectify_rgb(cap.rgb), rect.rectify_ir(ir), gt, dense, rig_disparity_range(rect)
+            _, dense, msl = msl_hints(ir, cap, rect)
+            yield (rect.rectify_rgb(cap.rgb), rect.rectify_ir(ir), gt, dense, msl_guide(msl, rig, rect),
+                   rig_disparity_range(rect))
 
 
 def main() -> None:
@@ -56,6 +57,8 @@ def main() -> None:
                     help="share of the procedural layers textured with matplotlib's two sample photographs "
                          "(never in a --photos training folder); 0: synthetic textures only, the set the "
                          "model card's older rows were measured on")
+    ap.add_argument("--dot-repair-px", type=int, default=PipelineConfig().dot_repair_px,
+                    help="the classical start's dot repair (PipelineConfig.dot_repair_px); 0: off")
     args = ap.parse_args()
     path = MODELS_DIR / f"{args.method}.pt" if args.method in NETWORK_METHODS else args.method
     ckpt = read_checkpoint(path)
@@ -67,9 +70,11 @@ def main() -> None:
     sums = {n: MetricSums() for n in iters}
     cfg = PipelineConfig()
     with torch.no_grad():
-        for k, (left, right, gt, dense, nd) in enumerate(_pairs(args.procedural, args.rooms, args.photo_probability)):
+        for k, (left, right, gt, dense, guide, nd) in enumerate(_pairs(args.procedural, args.rooms,
+                                                                       args.photo_probability)):
             hints = sample_hints(dense, cfg.hint_fraction, k) if dense is not None and guided else None
-            start, start_valid = network_start(model.config, rgb_to_grey(left), right, nd, dense, hints)
+            start, start_valid = network_start(model.config, rgb_to_grey(left), right, nd, dense, hints, cfg.sgm,
+                                               guide, args.dot_repair_px)
             for n in iters:
                 if has_iters:
                     model.config = dataclasses.replace(model.config, test_iters=n)

@@ -190,7 +190,7 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
         dense_hints: (H, W) float32 dense structured-light disparity ``d'_m`` (before sampling), for
             ``msl+guided-sgm`` and networks that start from a classical estimate; None: projector off.
         guide: (H, W) float32 disparity that guides ``msl+guided-sgm``'s SGM beyond ``dense_hints``
-            (:func:`msl_guide`), None: none.
+            (:func:`msl_guide`), and so the start of a network that starts from it; None: none.
 
     Returns:
         (H, W) float32 disparity, pixels, NaN = none.
@@ -204,7 +204,8 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
 
         model, guided, device = _network(method, config.device)
         hints = hints if guided else None
-        start, start_valid = network_start(model.config, grey, right, num_disparities, dense_hints, hints, config.sgm)
+        start, start_valid = network_start(model.config, grey, right, num_disparities, dense_hints, hints, config.sgm,
+                                           guide, config.dot_repair_px)
         from monobino.stereo.networks.infer import use_bf16
 
         return network_disparity(model, left, right, hints, device, start, start_valid,
@@ -285,7 +286,8 @@ class DepthStream:
         else:
             left, right = rect.rectify_rgb(rgb), rect.rectify_ir(ir)
             lap("rectify")
-            guide = msl_guide(msl, rig, rect) if self.method.startswith("msl+") else None
+            base = self.method.removesuffix(FILL_SUFFIX)
+            guide = msl_guide(msl, rig, rect) if base.startswith("msl+") or is_network(base) else None
             disp_rect = match_rectified(self.method, left, right, hints, self.num_disparities, cfg, hint_dense, guide)
             lap("matcher")
         depth_rect = disparity_to_depth(disp_rect, rect.baseline_m, rect.focal_px)

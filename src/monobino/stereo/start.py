@@ -79,7 +79,8 @@ def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparitie
 
 def classical_start(left: np.ndarray, right: np.ndarray, num_disparities: int,
                     dense_hints: np.ndarray | None = None, hints: np.ndarray | None = None,
-                    matcher: str = "sgbm", sgm: GuidedSGMConfig = GuidedSGMConfig()) -> tuple[np.ndarray, np.ndarray]:
+                    matcher: str = "sgbm", sgm: GuidedSGMConfig = GuidedSGMConfig(), guide: np.ndarray | None = None,
+                    dot_repair_px: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """The starting disparity of a classical-start network.
 
     Args:
@@ -92,6 +93,8 @@ def classical_start(left: np.ndarray, right: np.ndarray, num_disparities: int,
         matcher: ``sgbm`` (the start is ``d'_m`` where at least :data:`MIN_HINT_DENSITY` of the
             pixels have it, SGBM otherwise) or ``guided-sgm`` (:func:`msl_guided_sgm_disparity`).
         sgm: guided SGM's settings.
+        guide, dot_repair_px: as :func:`msl_guided_sgm_disparity` (``guided-sgm`` only), so that the
+            start is the classical fusion as the pipeline runs it.
 
     Returns:
         start: (H, W) float32 disparity, pixels, 0 only on rows where nothing answered; valid:
@@ -100,7 +103,8 @@ def classical_start(left: np.ndarray, right: np.ndarray, num_disparities: int,
     if matcher not in START_MATCHERS:
         raise ValueError(f"start matcher: one of {START_MATCHERS}, got {matcher!r}")
     if matcher == "guided-sgm":
-        base = msl_guided_sgm_disparity(left, right, num_disparities, dense_hints, hints, sgm)
+        base = msl_guided_sgm_disparity(left, right, num_disparities, dense_hints, hints, sgm, guide=guide,
+                                        dot_repair_px=dot_repair_px)
     elif dense_hints is not None and np.isfinite(dense_hints).mean() >= MIN_HINT_DENSITY:
         base = dense_hints
     else:
@@ -110,10 +114,11 @@ def classical_start(left: np.ndarray, right: np.ndarray, num_disparities: int,
 
 def network_start(config: RAFTStereoConfig | PSMNetConfig, left: np.ndarray, right: np.ndarray, num_disparities: int,
                   dense_hints: np.ndarray | None = None, hints: np.ndarray | None = None,
-                  sgm: GuidedSGMConfig = GuidedSGMConfig()) -> tuple[np.ndarray | None, np.ndarray | None]:
+                  sgm: GuidedSGMConfig = GuidedSGMConfig(), guide: np.ndarray | None = None,
+                  dot_repair_px: int = 0) -> tuple[np.ndarray | None, np.ndarray | None]:
     """:func:`classical_start` as a network's config asks for it (``start``, ``start_matcher``), or
     ``(None, None)`` for a network that starts from zero. Arguments as :func:`classical_start`."""
     if getattr(config, "start", "zero") != "classical":
         return None, None
     return classical_start(left, right, num_disparities, dense_hints, hints,
-                           getattr(config, "start_matcher", "sgbm"), sgm)
+                           getattr(config, "start_matcher", "sgbm"), sgm, guide, dot_repair_px)

@@ -14,7 +14,7 @@ from torch.utils.data import IterableDataset, get_worker_info
 from monobino.errors import MonobinoError
 from monobino.io.capture import Capture, find_captures, read_capture
 from monobino.io.images import rgb_to_grey
-from monobino.pipeline import msl_hints
+from monobino.pipeline import PipelineConfig, msl_hints
 from monobino.reproject import degrade_like_msl, sample_hints
 from monobino.rig import rectification
 from monobino.rig.presets import PRESETS, preset
@@ -177,14 +177,17 @@ class StereoTrainingSet(IterableDataset):
         seed: stream seed; each DataLoader worker and DDP rank must pass a different one.
         start: also compute the classical start of each crop with this matcher
             (:data:`monobino.stereo.start.START_MATCHERS`); None: no start.
+        dot_repair_px: the start's dot repair, as the pipeline's
+            (:attr:`monobino.pipeline.PipelineConfig.dot_repair_px`). The start has no weak-match
+            guide: training pairs carry no structured-light result.
     """
 
     def __init__(self, sources: list, mix: str, hints: HintConfig, augment: AugmentConfig, seed: int,
-                 start: str | None = None):
+                 start: str | None = None, dot_repair_px: int = PipelineConfig.dot_repair_px):
         if mix not in MIXES:
             raise MonobinoError(f"--mix: unknown '{mix}' (choose from {', '.join(MIXES)})")
         self.sources, self.mix, self.hints, self.augment, self.seed = sources, mix, hints, augment, seed
-        self.start = start
+        self.start, self.dot_repair_px = start, dot_repair_px
 
     def item(self, rng: np.random.Generator) -> dict[str, torch.Tensor]:
         """One training crop drawn with ``rng``."""
@@ -207,7 +210,8 @@ class StereoTrainingSet(IterableDataset):
         }
         if self.start is not None:
             start, start_valid = classical_start(rgb_to_grey(left), right, START_NUM_DISPARITIES,
-                                                 dense if key == "speckled" else None, hints, self.start)
+                                                 dense if key == "speckled" else None, hints, self.start,
+                                                 dot_repair_px=self.dot_repair_px)
             out["start"] = torch.from_numpy(start)[None]
             out["start_valid"] = torch.from_numpy(start_valid)[None]
         return out
