@@ -88,7 +88,8 @@ class PipelineConfig:
     """Keep only the sampled hints on every n-th row and column: 8 reproduces the paper's protocol
     (only every 8th pixel reaches its 1/8 cost volume), to compare with its Table 2 like for like."""
     dot_repair_px: int = 5
-    """``msl+guided-sgm``: where the frame carries the projector's dots, its SGM matches the right (IR)
+    """``msl+guided-sgm`` (and so a network's classical start): where the frame carries the
+    projector's dots, its SGM matches the right (IR)
     image with the detected dots painted over by a grey opening with a disc of this diameter,
     pixels (:func:`monobino.structured_light.detect.repair_dots`); 0 = off. Measured on generated
     data (model card): procedural pairs with dots and no hints 24.77 → 21.29% Bad2, with dense hints
@@ -244,8 +245,13 @@ class DepthStream:
         self.rect = rectification(rig)
         self.num_disparities = rig_disparity_range(self.rect, config.min_depth_m)
         self.prepared = prepare_reference(reference, rig, config.msl, config.min_depth_m)
-        if is_network(method.removesuffix(FILL_SUFFIX)):
-            _network(method.removesuffix(FILL_SUFFIX), config.device)
+        base = method.removesuffix(FILL_SUFFIX)
+        # The structured light's weak-match guide is made only for a method that uses it: the
+        # classical fusion and a network that starts from it.
+        self.uses_guide = base.startswith("msl+")
+        if is_network(base):
+            model = _network(base, config.device)[0]
+            self.uses_guide = getattr(model.config, "start", "zero") == "classical"
         self.timings: dict[str, float] = {}
 
     def process(self, rgb: np.ndarray, ir: np.ndarray, msl: MSLResult | None = None,
@@ -286,8 +292,7 @@ class DepthStream:
         else:
             left, right = rect.rectify_rgb(rgb), rect.rectify_ir(ir)
             lap("rectify")
-            base = self.method.removesuffix(FILL_SUFFIX)
-            guide = msl_guide(msl, rig, rect) if base.startswith("msl+") or is_network(base) else None
+            guide = msl_guide(msl, rig, rect) if self.uses_guide else None
             disp_rect = match_rectified(self.method, left, right, hints, self.num_disparities, cfg, hint_dense, guide)
             lap("matcher")
         depth_rect = disparity_to_depth(disp_rect, rect.baseline_m, rect.focal_px)
