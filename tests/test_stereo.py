@@ -154,6 +154,27 @@ def test_guided_sgm_equals_a_numpy_reference_and_gsm_changes_only_what_hints_rea
         guided_sgm_disparity(left, right, 12, None, replace(cfg, p2=20.0))
 
 
+def test_a_hint_beyond_the_search_range_leaves_the_costs_flat():
+    """GSM beyond 7 sigma leaves a cost at S, so a hint far past the range (a near surface, a training
+    crop scaled up) must act as one just past it; it once wrote past the pixel's cost row (a heap
+    corruption that killed a training run's data worker)."""
+    import cv2
+
+    from monobino.stereo.sgm import GuidedSGMConfig, _match
+
+    rng = np.random.default_rng(4)
+    left = cv2.GaussianBlur(rng.random((24, 48)).astype(np.float32), (0, 0), 1.2)
+    right = np.roll(left, -3, axis=1) + rng.normal(0, 0.01, left.shape).astype(np.float32)
+    cfg = GuidedSGMConfig()
+    nd = 8
+    just_past, far_past = (np.full(left.shape, np.nan, np.float32) for _ in range(2))
+    just_past[:, 20:] = nd + 6.9  # ceil(g - 7 sigma) = nd: every cost of these pixels is S
+    far_past[:, 20:] = nd + 5000.0
+    want = _match(left, right, nd, just_past, cfg, None)
+    np.testing.assert_array_equal(_match(left, right, nd, far_past, cfg, None), want)
+    assert np.isfinite(want[:, :20]).mean() > 0.5
+
+
 def test_band_matcher_with_the_whole_range_as_band_is_the_full_matcher():
     import cv2
 

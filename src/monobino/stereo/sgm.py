@@ -145,7 +145,8 @@ def _cost_px(vsum, y, x, hints, lam, sigma, mult, br, out):
     if np.isfinite(g):
         # GSM on the score S - C: C' = S - lam exp(-(d - g)^2 / 2 sigma^2) (S - C). Beyond 7 sigma
         # the Gaussian times the largest score is below half a unit: C' = S exactly.
-        lo = max(0, int(np.ceil(g - 7 * sigma)))
+        # A hint beyond the search range (a near surface, a scaled training crop) leaves every cost at S.
+        lo = min(max(0, int(np.ceil(g - 7 * sigma))), nd)
         hi = min(nd, int(np.floor(g + 7 * sigma)) + 1)
         for d in range(lo, hi):
             f = np.float32(lam * np.exp(-((d - g) ** 2) / (2 * sigma * sigma)))
