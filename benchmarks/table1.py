@@ -5,13 +5,14 @@ its right images speckle-modified. Here the textured set is held-out procedural 
 950000, never used for training or to choose anything; :func:`monobino.training.procedural.procedural_pair`),
 the modified right image is the pair's ``"speckled"`` view (:func:`monobino.simulate.modified_right.modify_right`),
 and guided networks get 5% of the GT pixels as hints in both (the paper: 5%). A network with a
-classical start starts from guided SGM with those hints (and the pipeline's dot repair). ``monobino evaluate`` gives the same table on
-simulated rooms (projector off / on) and on real pairs.
+classical start starts from guided SGM with those hints (and the pipeline's dot repair).
+``monobino evaluate`` gives the same table on simulated rooms (projector off / on) and on real pairs.
 
     .venv/bin/python benchmarks/table1.py [--pairs 24] [--methods raft-o raft-m ...]
 
 Prints the table (EPE px and Bad2 %, pooled over pixels, every GT pixel counted) and the ratio
-speckled / passive of each network's EPE and Bad2: the paper's pattern is O > 1, M <= 1, OM-G ~ 1.
+speckled / passive of each network's EPE and Bad2. The paper's EPE ratios: RAFT-O 1.94, RAFT-M 1.02,
+RAFT-OM-G 1.03; PSMNet-O 4.38, PSMNet-M 0.79, PSMNet-OM-G 1.03.
 """
 
 from __future__ import annotations
