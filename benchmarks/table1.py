@@ -54,11 +54,12 @@ def main() -> None:
         for i in tqdm(range(args.pairs), desc="table1", unit="pair"):
             p = procedural_pair(FIRST_SEED + i, ProceduralConfig(photo_probability=args.photo_probability))
             gt_hints = sample_hints(p.disparity, args.gt_fraction, i)
+            grey = rgb_to_grey(p.left)
             for m, (model, guided) in models.items():
                 hints = gt_hints if guided else None
                 for r in RIGHTS:
                     right = p.rights[r]
-                    start, valid = network_start(model.config, rgb_to_grey(p.left), right, 128, hints, hints, cfg.sgm,
+                    start, valid = network_start(model.config, grey, right, 128, hints, hints, cfg.sgm,
                                                  None, cfg.dot_repair_px)
                     sums[m][r].add(network_disparity(model, p.left, right, hints, "cpu", start, valid), p.disparity)
     table = {m: {r: s.result().__dict__ for r, s in rights.items()} for m, rights in sums.items()}
