@@ -61,7 +61,7 @@ def test_evaluate_writes_table_and_reuses_its_cache(tmp_path, tiny_capture_dir, 
     assert "Table 1" in md
     result = json.loads((tmp_path / "ev" / "results.json").read_text())
     table1 = result["table1"]
-    assert set(table1) == {"raft-om-g-cs", "raft-om-g", "raft-om", "raft-m", "raft-o", "psmnet-om-g"}
+    assert set(table1) == {"raft-om-g-cs", "raft-om-g", "raft-om", "raft-m", "raft-m-scratch", "raft-o", "psmnet-om-g"}
     # The guided network with 5% of the GT as hints is accurate; the passive ones are not, yet.
     assert table1["raft-om-g"]["passive"]["epe"] < 1.5 and table1["raft-om-g"]["passive"]["bad_2"] < 12
     assert table1["psmnet-om-g"]["speckled"]["epe"] < 1.5 and table1["psmnet-om-g"]["speckled"]["bad_2"] < 12

@@ -32,7 +32,8 @@ CLASSICAL_METHODS = ("msl+guided-sgm+fill", "msl+guided-sgm", "guided-sgm+fill",
 """The classical methods; ``msl+guided-sgm``: the structured light where it answers, guided SGM elsewhere
 (:func:`monobino.stereo.start.msl_guided_sgm_disparity`); ``+fill``: holes filled along the row
 (:func:`monobino.stereo.fill.fill_holes`)."""
-NETWORK_METHODS = tuple(n for n in ("raft-om-g-cs", "raft-om-g", "raft-om", "raft-m", "raft-o", "psmnet-om-g")
+NETWORK_METHODS = tuple(n for n in ("raft-om-g-cs", "raft-om-g", "raft-om", "raft-m", "raft-m-scratch", "raft-o",
+                                    "psmnet-om-g")
                         if (MODELS_DIR / f"{n}.pt").exists())
 DEFAULT_METHOD = "msl+guided-sgm+fill"
 """What ``run`` and ``demo`` use: the method that measures best on the real photograph pairs with the
