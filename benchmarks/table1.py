@@ -38,7 +38,8 @@ RIGHTS = ("passive", "speckled")
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--methods", nargs="+", default=list(NETWORK_METHODS), help="bundled network names or .pt checkpoints")
+    ap.add_argument("--methods", nargs="+", default=list(NETWORK_METHODS),
+                    help="bundled network names or .pt checkpoints")
     ap.add_argument("--pairs", type=int, default=24, help="held-out procedural pairs (seeds from 950000)")
     ap.add_argument("--gt-fraction", type=float, default=0.05, help="share of the GT pixels given to guided networks")
     ap.add_argument("--photo-probability", type=float, default=0.0,

@@ -91,9 +91,9 @@ class PipelineConfig:
     dot_repair_px: int = 5
     """``msl+guided-sgm`` (and so a network's classical start): where the frame carries the
     projector's dots, its SGM matches the right (IR) image with the detected dots painted over by a
-    grey opening with a disc of this diameter, pixels (:func:`monobino.structured_light.detect.repair_dots`); 0 = off. Measured on generated
-    data (model card): procedural pairs with dots and no hints 24.77 → 21.29% Bad2, with dense hints
-    9.54 → 9.43; 60 training rooms 8.75 → 8.71 on, off untouched."""
+    grey opening with a disc of this diameter, pixels (:func:`monobino.structured_light.detect.repair_dots`);
+    0 = off. Measured on generated data (model card): procedural pairs with dots and no hints
+    24.77 → 21.29% Bad2, with dense hints 9.54 → 9.43; 60 training rooms 8.75 → 8.71 on, off untouched."""
     min_depth_m: float = MIN_DEPTH_M
     """Nearest depth searched, metres: sets the stereo matchers' disparity range and the structured
     light's shift range."""
