@@ -7,6 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
+from monobino.atomic import MARKER
 from monobino.cli import main
 from monobino.io.images import read_image, write_image
 from monobino.rig import load_rig, preset
@@ -74,7 +75,7 @@ def test_calibrate_command_writes_a_rig_that_measures_depth(tmp_path, calibratio
 
     out = tmp_path / "rig"
     assert main(["calibrate", str(calibration_dir), "--out", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["calibration.json", "reference.png", "rig.yaml"]
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "calibration.json", "reference.png", "rig.yaml"]
     rig, reference = load_rig(out / "rig.yaml"), read_image(out / "reference.png", grey=True)
     cap = simulate_capture(true_rig, 1, scene=plane_scene(1.6, (0.1, 0.0, -1.0)))
     res = msl_depth(cap.ir, reference, rig)

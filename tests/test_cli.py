@@ -6,6 +6,7 @@ import sys
 import numpy as np
 import pytest
 
+from monobino.atomic import MARKER
 from monobino.cli import main
 from monobino.io.images import read_depth_png, read_pfm
 from monobino.evaluation.metrics import disparity_metrics
@@ -28,7 +29,7 @@ def test_simulate_is_resumable(tmp_path, tiny_rig_file, capsys):
     first = (out / "scene_00005" / "ir.png").stat().st_mtime_ns
     assert main(["simulate", "--out", str(out), "--scenes", "3", "--seed", "5", "--rig", str(tiny_rig_file)]) == 0
     assert (out / "scene_00005" / "ir.png").stat().st_mtime_ns == first
-    assert sorted(p.name for p in out.iterdir()) == ["scene_00005", "scene_00006", "scene_00007"]
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "scene_00005", "scene_00006", "scene_00007"]
 
 
 @pytest.mark.parametrize("method", ["sgbm", "msl", "guided-sgm"])
@@ -120,7 +121,7 @@ def test_bad_input_one_line_no_traceback_and_old_result_kept(tmp_path, tiny_capt
     cases = [
         ([str(tmp_path / "missing")], "capture folder does not exist"),
         ([str(bad)], "reference_distance_m': missing"),
-        ([str(truncated)], "ir.png: unreadable or truncated image"),
+        ([str(truncated)], "ir.png: truncated PNG"),
         ([str(tiny_capture_dir), "--method", "nope"], "--method: unknown 'nope'"),
         ([str(tiny_capture_dir), "--method", str(tmp_path / "gone.pt")], "gone.pt does not exist"),
         ([str(tiny_capture_dir), "--method", str(junk)], "not a readable checkpoint"),

@@ -51,10 +51,10 @@ def test_ply_round_trip(tmp_path):
 
 def test_atomic_dir_keeps_old_result_on_failure(tmp_path):
     out = tmp_path / "out"
-    with atomic_output_dir(out) as stage:
+    with atomic_output_dir(out, "run") as stage:
         (stage / "a.txt").write_text("old")
     with pytest.raises(RuntimeError):
-        with atomic_output_dir(out) as stage:
+        with atomic_output_dir(out, "run") as stage:
             (stage / "a.txt").write_text("new")
             raise RuntimeError("interrupted")
     assert (out / "a.txt").read_text() == "old"
@@ -68,7 +68,7 @@ def test_truncated_image_and_wrong_size(tmp_path, tiny_capture_dir):
     shutil.copytree(tiny_capture_dir, cap)
     data = (cap / "ir.png").read_bytes()
     (cap / "ir.png").write_bytes(data[: len(data) // 3])
-    with pytest.raises(MonobinoError, match="ir.png: unreadable or truncated"):
+    with pytest.raises(MonobinoError, match="ir.png: (unreadable or )?truncated"):
         read_capture(cap)
     import cv2
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import yaml
 
+from monobino.atomic import MARKER
 from monobino.errors import MonobinoError
 from monobino.io.capture import read_capture
 from monobino.io.images import write_image
@@ -73,7 +74,7 @@ def test_capture_writes_capture_folders_that_run(tmp_path, tiny_capture):
 
 def test_capture_without_calibration_writes_frames_and_the_cameras(tmp_path, tiny_capture):
     (folder,) = capture(Recorded(tiny_capture), tmp_path / "out", settle_frames=0)
-    assert sorted(p.name for p in folder.iterdir()) == ["device.yaml", "ir.png", "ir_off.png", "rgb.png"]
+    assert sorted(p.name for p in folder.iterdir()) == [MARKER, "device.yaml", "ir.png", "ir_off.png", "rgb.png"]
     cams = yaml.safe_load((folder / "device.yaml").read_text())
     assert cams["image_size"] == list(tiny_capture.rig.image_size) and cams["ir"]["fx"] == tiny_capture.rig.ir.fx
 

@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from monobino.atomic import MARKER
 from monobino.cli import main
 from monobino.evaluation.metrics import disparity_metrics
 from monobino.io.images import read_pfm
@@ -79,16 +80,17 @@ def test_run_over_a_folder_skips_a_bad_capture_and_writes_an_index(tmp_path, tin
     for name in ("a", "b", "c"):
         shutil.copytree(tiny_capture_dir, root / name)
     (root / "b" / "ir.png").write_bytes(b"broken")
-    assert main(["run", str(root), "--out", str(tmp_path / "out"), "--method", "msl"]) == 0
+    # A skipped capture makes the exit status non-zero, so that a script can tell.
+    assert main(["run", str(root), "--out", str(tmp_path / "out"), "--method", "msl"]) == 1
     assert (tmp_path / "out" / "a" / "report.html").exists() and (tmp_path / "out" / "c" / "report.html").exists()
     assert not (tmp_path / "out" / "b").exists()
     index = (tmp_path / "out" / "index.html").read_text()
     assert "a/report.html" in index and "c/report.html" in index and "b/report.html" not in index
     assert "skipping" in capsys.readouterr().err
     # Only the measurements, the same as in the full folder.
-    assert main(["run", str(root), "--out", str(tmp_path / "depth"), "--method", "msl", "--outputs", "depth"]) == 0
+    assert main(["run", str(root), "--out", str(tmp_path / "depth"), "--method", "msl", "--outputs", "depth"]) == 1
     assert sorted(p.name for p in (tmp_path / "depth" / "c").iterdir()) == [
-        "depth.png", "disparity.pfm", "method.txt", "msl_confidence.png", "msl_depth.png", "rig.yaml"]
+        MARKER, "depth.png", "disparity.pfm", "method.txt", "msl_confidence.png", "msl_depth.png", "rig.yaml"]
     for name in ("depth.png", "disparity.pfm"):
         assert (tmp_path / "depth" / "c" / name).read_bytes() == (tmp_path / "out" / "c" / name).read_bytes()
 

@@ -3,8 +3,11 @@ rig, view."""
 
 from __future__ import annotations
 
+import os
 import shutil
+import signal
 import sys
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Annotated, Literal, Union
@@ -221,6 +224,7 @@ def cmd_run(args: RunArgs) -> None:
     import time
     from concurrent.futures import ThreadPoolExecutor
 
+    from monobino.atomic import check_output, output_folder, output_kind
     from monobino.io.capture import find_captures, read_capture
     from monobino.io.report import write_index
     from monobino.io.results import write_result
@@ -228,9 +232,20 @@ def cmd_run(args: RunArgs) -> None:
 
     method = args.method or DEFAULT_METHOD
     check_method(method)
+    inputs = (args.capture,) + ((Path(method),) if method.endswith(".pt") else ())
     folders = find_captures(args.capture) if args.capture.is_dir() else [args.capture]
     single = len(folders) == 1 and folders[0] == args.capture
-    done, finished = [], []
+    if single:
+        check_output(args.out, "run", inputs)
+    else:
+        # A folder of results: index.html beside one result folder per capture.
+        output_folder(args.out, "run-folder", inputs, adopt=lambda p: (p / "index.html").is_file() and all(
+            c.name == "index.html" or c.name.startswith(".") or output_kind(c) == "run" for c in p.iterdir()))
+    done, finished, skipped = [], [], []
+
+    def skip(folder: Path, e: BaseException) -> None:
+        skipped.append(folder.name)
+        print(f"monobino: skipping {folder}: {_one_line(e)}", file=sys.stderr)
     # Over a folder, the next capture is read and the previous result written while a frame is
     # processed (one of each in flight).
     with ThreadPoolExecutor(1) as reader, ThreadPoolExecutor(1) as writer:
@@ -245,32 +260,64 @@ def cmd_run(args: RunArgs) -> None:
                 t0 = time.perf_counter()
                 res = run_pipeline(capture, method, args.pipeline, projector=args.projector)
                 seconds = time.perf_counter() - t0
-            except MonobinoError as e:
+            except Exception as e:  # one bad capture of many is reported and skipped, whatever it raised
                 if single:
                     raise
-                print(f"monobino: skipping {folder}: {e}", file=sys.stderr)
+                skip(folder, e)
                 continue
             out = args.out if single else args.out / folder.name
             if writing is not None:
-                writing.result()
+                _finish_write(writing, single, skip)
             writing = writer.submit(
                 lambda out=out, capture=capture, res=res, seconds=seconds: write_result(
                     out, capture, res.disparity, res.depth_m, res.msl_depth_m, method, args.projector,
                     {"pipeline (rectify, structured light, hints, matching)": seconds},
-                    res.msl_confidence(capture.rig), args.outputs))
+                    res.msl_confidence(capture.rig), args.outputs, inputs))
+            writing.folder = folder
             page = "report.html" if args.outputs == "all" else "depth.png"
             done.append((folder.name, f"{folder.name}/{page}", f"{100 * np.isfinite(res.depth_m).mean():.1f}%"))
             finished.append(time.perf_counter())
             print(f"{folder.name}: {method}: {100 * np.isfinite(res.disparity).mean():.1f}% of pixels with depth, "
                   f"structured light {100 * res.msl.density:.1f}%, {seconds:.2f} s; writing {out}")
         if writing is not None:
-            writing.result()
-    if not single:
-        write_index(args.out / "index.html", f"monobino run: {args.capture}", done)
-        # The first frame compiles and fills the caches: the rate is that of the frames after it.
-        rate = (f"; {(len(finished) - 1) / (finished[-1] - finished[0]):.2f} frames/s after the first"
-                if len(finished) > 1 else "")
-        print(f"{len(done)} of {len(folders)} captures{rate}; index in {args.out / 'index.html'}")
+            _finish_write(writing, single, skip)
+    if single:
+        return 0
+    done = [row for row in done if row[0] not in skipped]
+    write_index(args.out / "index.html", f"monobino run: {args.capture}", done)
+    # The first frame compiles and fills the caches: the rate is that of the frames after it.
+    rate = (f"; {(len(finished) - 1) / (finished[-1] - finished[0]):.2f} frames/s after the first"
+            if len(finished) > 1 else "")
+    print(f"{len(done)} of {len(folders)} captures{rate}; index in {args.out / 'index.html'}")
+    if skipped:
+        print(f"monobino: {len(skipped)} of {len(folders)} captures skipped: {', '.join(skipped)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _finish_write(job, single: bool, skip) -> None:
+    """Wait for a result's write; over a folder, a failed write skips that capture."""
+    try:
+        job.result()
+    except Exception as e:
+        if single:
+            raise
+        skip(job.folder, e)
+
+
+def _one_line(e: BaseException) -> str:
+    """A one-line account of an exception: a user's mistake as it is, an OS error with its path, and
+    anything else as an internal error of the named type."""
+    from monobino.atomic import os_error_line
+
+    if isinstance(e, MonobinoError):
+        return str(e)
+    if isinstance(e, OSError):
+        return os_error_line(e)
+    if isinstance(e, MemoryError):
+        return "out of memory"
+    text = " ".join(str(e).split())
+    return f"internal error ({type(e).__name__}{': ' + text[:300] if text else ''})"
 
 
 def cmd_simulate(args: SimulateArgs) -> None:
@@ -287,6 +334,7 @@ def cmd_simulate(args: SimulateArgs) -> None:
     if not 0 <= args.sim.scene.textured_fraction <= 1:
         raise MonobinoError(f"--scene.textured-fraction: must be in [0, 1], got {args.sim.scene.textured_fraction}")
     rig = load_rig(args.rig) if args.rig else preset(args.preset)
+    inputs = tuple(p for p in (args.rig, args.calibrated) if p is not None)
     cfg = args.sim
     if args.sequence_frames < 0:
         raise MonobinoError(f"--sequence-frames: must be >= 0, got {args.sequence_frames}")
@@ -297,8 +345,10 @@ def cmd_simulate(args: SimulateArgs) -> None:
     cfg = replace(cfg, focus_distance_m=level.focus_distance_m, defocus_px_m=level.defocus_px_m,
                   dot_slant=level.dot_slant)
     if args.calibration_views:
+        from monobino.atomic import output_folder
         from monobino.simulate.calibration import render_calibration_set
 
+        output_folder(args.out, "calibration-images", inputs)
         render_calibration_set(true_rig, args.out, args.calibration_views, seed=args.seed, cfg=cfg)
         print(f"calibration folder {args.out}: {args.calibration_views} checkerboard views, 2 walls "
               f"(monobino calibrate {args.out} --out RIG_DIR)")
@@ -311,7 +361,11 @@ def cmd_simulate(args: SimulateArgs) -> None:
         reference = read_image(args.calibrated / "reference.png", grey=True)
         if told.image_size != rig.image_size:
             raise MonobinoError(f"{args.calibrated / 'rig.yaml'}: {told.image_size}, the simulated device is {rig.image_size}")
-    args.out.mkdir(parents=True, exist_ok=True)
+    from monobino.atomic import output_folder, output_kind
+
+    # A folder of captures from an earlier version holds only capture folders.
+    output_folder(args.out, "captures", inputs, adopt=lambda p: all(
+        c.name.startswith(".") or output_kind(c) == "capture" or (c / "rig.yaml").is_file() for c in p.iterdir()))
     record = yaml.safe_dump(realism_record(args.realism, level, true_rig), sort_keys=False, default_flow_style=None)
     for i in tqdm(range(args.scenes), desc="simulate", unit="scene"):
         seed = args.seed + i
@@ -331,30 +385,39 @@ def cmd_simulate(args: SimulateArgs) -> None:
 
 
 def cmd_evaluate(args: EvaluateArgs) -> None:
+    from monobino.atomic import output_folder
     from monobino.datasets import is_dataset_spec, open_dataset
     from monobino.evaluation.evaluate import evaluate_folder
+    from monobino.io.capture import find_captures
 
     config = args.evaluation
     if is_dataset_spec(args.captures):
         from monobino.evaluation.stereo_pairs import evaluate_dataset
 
-        out = args.out or (Path(args.captures.partition(":")[2]) / "evaluation")
-        _, md = evaluate_dataset(open_dataset(args.captures), out, config)
+        dataset = open_dataset(args.captures)
+        out = args.out or (dataset.root / "evaluation")
+        output_folder(out, "evaluation", (dataset.root,))
+        _, md = evaluate_dataset(dataset, out, config)
     else:
         root = Path(args.captures.removeprefix("captures:"))
+        find_captures(root)  # the folder and its captures exist before anything is written
         out = args.out or (root / "evaluation")
+        output_folder(out, "evaluation", (root,))
         _, md = evaluate_folder(root, out, config)
     print(md)
     print(f"wrote {out / 'results.json'} and {out / 'results.md'}")
 
 
 def cmd_demo(args: DemoArgs) -> None:
+    from monobino.atomic import output_folder
     from monobino.evaluation.evaluate import evaluate_folder
     from monobino.io.capture import read_capture, write_capture
     from monobino.io.results import write_result
     from monobino.rig import preset
     from monobino.simulate import SceneConfig, SimConfig, simulate_capture
 
+    output_folder(args.out, "demo")
+    output_folder(args.out / "evaluation", "evaluation", option="the demo's evaluation folder")
     rig = preset(args.preset)
     cfg = SimConfig(scene=SceneConfig(textured_fraction=0.0))
     cap_dir = args.out / "capture"
@@ -380,8 +443,12 @@ def cmd_demo(args: DemoArgs) -> None:
 
 
 def cmd_train(args: TrainArgs) -> None:
+    from monobino.atomic import output_folder
     from monobino.training.trainer import train
 
+    if int(os.environ.get("RANK", "0")) == 0:
+        output_folder(Path(args.config.out), "training",
+                      tuple(Path(d) for d in getattr(args.config, "data", ()) if Path(d).exists()))
     print(f"wrote {train(args.config)}")
 
 
@@ -389,26 +456,34 @@ def cmd_modify(args: ModifyArgs) -> None:
     from monobino.datasets import open_dataset
     from monobino.datasets.modified_copy import modify_dataset
 
-    n, skipped = modify_dataset(open_dataset(args.src), args.dst, args.seed, args.modify)
+    from monobino.atomic import output_folder
+
+    dataset = open_dataset(args.src)
+    output_folder(args.dst, "modified-dataset", (dataset.root,), option="DST")
+    n, skipped = modify_dataset(dataset, args.dst, args.seed, args.modify)
     print(f"{n} samples modified into {args.dst}" + (f", {skipped} skipped (see above)" if skipped else ""))
 
 
 def cmd_spacetime(args: SpacetimeArgs) -> None:
+    from monobino.atomic import check_output
     from monobino.spacetime.run import run_spacetime
 
-    print(run_spacetime(args.capture, args.out or args.capture / "spacetime", args.frames, args.spacetime, args.write_gt))
+    out = args.out or args.capture / "spacetime"
+    check_output(out, "spacetime", (args.capture,))
+    print(run_spacetime(args.capture, out, args.frames, args.spacetime, args.write_gt))
 
 
 def cmd_calibrate(args: CalibrateArgs) -> None:
     import json
 
-    from monobino.atomic import atomic_output_dir
+    from monobino.atomic import atomic_output_dir, check_output
     from monobino.io.images import write_image
     from monobino.rig import save_rig
     from monobino.rig.calibrate import calibrate_folder
 
     if not args.folder.is_dir():
         raise MonobinoError(f"{args.folder}: not a folder")
+    check_output(args.out, "calibration", (args.folder,))
     if min(args.board.corners) < 2 or args.board.square_mm <= 0:
         raise MonobinoError(f"--board: corners must be >= 2 and square-mm > 0, got {args.board.corners}, {args.board.square_mm}")
     rig, reference, report = calibrate_folder(args.folder, args.board)
@@ -417,7 +492,7 @@ def cmd_calibrate(args: CalibrateArgs) -> None:
     for name in report.views_dropped:
         print(f"monobino: {name}: reprojection error {max(report.rms_px[name].values()):.2f} px stands out; view "
               "left out", file=sys.stderr)
-    with atomic_output_dir(args.out) as stage:
+    with atomic_output_dir(args.out, "calibration", (args.folder,)) as stage:
         save_rig(rig, stage / "rig.yaml")
         write_image(stage / "reference.png", reference)
         (stage / "calibration.json").write_text(json.dumps(asdict(report), indent=1, default=float))
@@ -437,6 +512,10 @@ def cmd_capture(args: CaptureArgs) -> None:
         raise MonobinoError(f"--frames: must be >= 1, got {args.frames}")
     if args.ir_index not in (1, 2):
         raise MonobinoError(f"--ir-index: 1 or 2, got {args.ir_index}")
+    from monobino.atomic import output_folder
+
+    inputs = (args.calibration,) if args.calibration is not None else ()
+    output_folder(args.out, "captures", inputs)
     written = capture(RealSenseSource(args.width, args.height, args.fps, args.ir_index), args.out, args.frames,
                       args.calibration)
     kind = "capture folders" if args.calibration else "frames for calibration (device.yaml: the cameras)"
@@ -482,19 +561,65 @@ def main(argv: list[str] | None = None) -> int:
                     description="Depth from RGB + filterless IR + speckle projector (structured light fused into stereo).")
     for cls, fn in COMMANDS.values():
         if isinstance(args, cls):
+            previous = _install_handlers()
             try:
                 from monobino.threads import configure_threads
 
                 configure_threads()
-                fn(args)
-            except MonobinoError as e:
-                print(f"monobino: error: {e}", file=sys.stderr)
+                return int(fn(args) or 0)
+            except (MonobinoError, OSError, MemoryError) as e:
+                print(f"monobino: error: {_one_line(e)}", file=sys.stderr)
                 return 2
+            except Terminated:
+                print("monobino: terminated", file=sys.stderr)
+                return 143
             except KeyboardInterrupt:
                 print("monobino: interrupted", file=sys.stderr)
                 return 130
-            return 0
+            finally:
+                _restore_handlers(previous)
     return 1
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that every staging folder and temporary file is cleaned up."""
+
+
+def _on_signal(signum, frame) -> None:
+    from monobino.atomic import cancel_writes
+
+    cancel_writes()  # a result being written in another thread is dropped, not swapped in
+    raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"monobino: warning: {' '.join(str(message).split())}", file=sys.stderr)
+
+
+def _install_handlers():
+    """SIGTERM handled as SIGINT (outputs being written are dropped whole); warnings printed as one line each."""
+    from monobino.atomic import cancel_writes
+
+    cancel_writes(False)
+    previous = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM), warnings.showwarning)
+    if _on_main_thread():
+        signal.signal(signal.SIGINT, _on_signal)
+        signal.signal(signal.SIGTERM, _on_signal)
+    warnings.showwarning = _one_line_warning
+    return previous
+
+
+def _restore_handlers(previous) -> None:
+    if _on_main_thread():
+        signal.signal(signal.SIGINT, previous[0])
+        signal.signal(signal.SIGTERM, previous[1])
+    warnings.showwarning = previous[2]
+
+
+def _on_main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 
 if __name__ == "__main__":

@@ -9,6 +9,10 @@ class MonobinoError(ValueError):
     """A mistake in the user's input (file, argument, rig field): reported in one line, no traceback."""
 
 
+class MonobinoWarning(UserWarning):
+    """Something the user should know that does not stop the run (the CLI prints it as one line)."""
+
+
 def check_image(x: np.ndarray, layout: str, name: str) -> np.ndarray:
     """Check that ``x`` is a numpy array laid out as ``layout`` with finite values.
 

@@ -7,9 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from monobino.errors import MonobinoError, check_same_size
+from monobino.errors import MonobinoError
 from monobino.atomic import atomic_output_dir
-from monobino.io.images import read_depth_png, read_image, read_pfm, write_depth_png, write_image, write_pfm
+from monobino.io.images import (image_size, read_depth_png, read_image, read_pfm, write_depth_png, write_image,
+                                write_pfm)
 from monobino.rig import Rig, load_rig, save_rig
 
 
@@ -47,8 +48,8 @@ class Capture:
     name: str = ""
 
 
-def _optional_mask(path: Path) -> np.ndarray | None:
-    return read_image(path) > 0.5 if path.exists() else None
+def _optional_mask(path: Path, size: tuple[int, int]) -> np.ndarray | None:
+    return read_image(path, size=size, size_of="rig.yaml image_size") > 0.5 if path.exists() else None
 
 
 def find_captures(root: Path) -> list[Path]:
@@ -58,10 +59,17 @@ def find_captures(root: Path) -> list[Path]:
         raise MonobinoError(f"{root}: folder does not exist")
     if (root / "rig.yaml").exists():
         return [root]
-    found = sorted(p.parent for p in root.glob("*/rig.yaml"))
+    # Hidden folders are never captures (a staging .NAME.XXXX.partial, an editor's or a tool's own).
+    found = sorted(p.parent for p in root.glob("*/rig.yaml") if not p.parent.name.startswith("."))
     if not found:
         raise MonobinoError(f"{root}: no capture folders (folders with a rig.yaml) found")
     return found
+
+
+def _plausible_disparity(disp: np.ndarray, width: int) -> np.ndarray:
+    """GT disparity with every value that no pixel of the image can have (not finite, <= 0, or at
+    least the image's width) as NaN = unknown."""
+    return np.where(np.isfinite(disp) & (disp > 0) & (disp < width), disp, np.nan).astype(np.float32)
 
 
 def read_capture(folder: str | Path) -> Capture:
@@ -75,41 +83,43 @@ def read_capture(folder: str | Path) -> Capture:
     if not folder.is_dir():
         raise MonobinoError(f"{folder}: capture folder does not exist")
     rig = load_rig(folder / "rig.yaml")
-    rgb = read_image(folder / "rgb.png")
+    w, h = size = rig.image_size
+    expected = (h, w)
+    # Every image's size is read from its header and checked before any is decoded.
+    named = {"rgb.png": False, "ir.png": True, "reference.png": True, "ir_off.png": True}
+    present = {name: folder / name for name in named if name != "ir_off.png" or (folder / name).exists()}
+    for path in present.values():
+        got = image_size(path)
+        if got != size:
+            raise MonobinoError(f"{path}: size {got[0]}x{got[1]} differs from rig.yaml image_size {w}x{h}")
+    images = {name: read_image(path, grey=named[name]) for name, path in present.items()}
+    rgb = images["rgb.png"]
     if rgb.ndim == 2:
         rgb = np.repeat(rgb[..., None], 3, axis=2)
-    ir = read_image(folder / "ir.png", grey=True)
-    reference = read_image(folder / "reference.png", grey=True)
-    ir_off = read_image(folder / "ir_off.png", grey=True) if (folder / "ir_off.png").exists() else None
-    w, h = rig.image_size
-    expected = (h, w)
-    for name, img in (("rgb.png", rgb), ("ir.png", ir), ("reference.png", reference), ("ir_off.png", ir_off)):
-        if img is not None and img.shape[:2] != expected:
-            raise MonobinoError(
-                f"{folder / name}: size {img.shape[1]}x{img.shape[0]} differs from rig.yaml image_size {w}x{h}"
-            )
+    ir, reference, ir_off = images["ir.png"], images["reference.png"], images.get("ir_off.png")
     gt = None
     gt_dir = folder / "gt"
     if (gt_dir / "disparity.pfm").exists() or (gt_dir / "depth.png").exists():
-        disp = read_pfm(gt_dir / "disparity.pfm") if (gt_dir / "disparity.pfm").exists() else None
-        depth = read_depth_png(gt_dir / "depth.png") if (gt_dir / "depth.png").exists() else None
+        of = "rig.yaml image_size"
+        disp = read_pfm(gt_dir / "disparity.pfm", size, of) if (gt_dir / "disparity.pfm").exists() else None
+        depth = read_depth_png(gt_dir / "depth.png", size, of) if (gt_dir / "depth.png").exists() else None
         if disp is None:
             disp = np.full(expected, np.nan, np.float32)
         if depth is None:
             depth = np.full(expected, np.nan, np.float32)
-        for name, m in (("gt/disparity.pfm", disp), ("gt/depth.png", depth)):
-            check_same_size(expected, m.shape, "rig.yaml image_size", str(folder / name))
-        disp = np.where(np.isfinite(disp) & (disp > 0), disp, np.nan).astype(np.float32)
-        disp_ir = read_pfm(gt_dir / "disparity_ir.pfm") if (gt_dir / "disparity_ir.pfm").exists() else None
-        depth_ir = read_depth_png(gt_dir / "depth_ir.png") if (gt_dir / "depth_ir.png").exists() else None
-        gt = GroundTruth(disp, depth, disp_ir, depth_ir, _optional_mask(gt_dir / "occlusion.png"),
-                         _optional_mask(gt_dir / "occlusion_ir.png"))
+        disp = _plausible_disparity(disp, w)
+        disp_ir = read_pfm(gt_dir / "disparity_ir.pfm", size, of) if (gt_dir / "disparity_ir.pfm").exists() else None
+        if disp_ir is not None:
+            disp_ir = _plausible_disparity(disp_ir, w)
+        depth_ir = read_depth_png(gt_dir / "depth_ir.png", size, of) if (gt_dir / "depth_ir.png").exists() else None
+        gt = GroundTruth(disp, depth, disp_ir, depth_ir, _optional_mask(gt_dir / "occlusion.png", size),
+                         _optional_mask(gt_dir / "occlusion_ir.png", size))
     return Capture(rgb, ir, reference, rig, ir_off, gt, name=folder.name)
 
 
 def write_capture(capture: Capture, folder: str | Path) -> None:
     """Write ``capture`` as a capture folder (8-bit images, PFM and mm-PNG ground truth), atomically."""
-    with atomic_output_dir(Path(folder)) as stage:
+    with atomic_output_dir(Path(folder), "capture") as stage:
         write_image(stage / "rgb.png", capture.rgb)
         write_image(stage / "ir.png", capture.ir)
         write_image(stage / "reference.png", capture.reference)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import cv2
@@ -15,28 +16,76 @@ if hasattr(cv2, "setLogLevel"):
     cv2.setLogLevel(1)  # 1 = fatal only
 
 
-def read_stored(path: str | Path) -> np.ndarray:
-    """Decode an image file as stored: (H, W) or (H, W, C) uint8 / uint16 (colour in OpenCV's BGR order).
+MAX_PIXELS = 2**26
+"""Largest image read, pixels (8192 x 8192): a header that claims more is refused before decoding."""
+_PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"
+
+
+def image_size(path: str | Path) -> tuple[int, int]:
+    """(width, height) of an image file from its header alone, without decoding it.
 
     Raises:
-        MonobinoError: the file is missing, unreadable or truncated.
+        MonobinoError: the file is missing, not an image, or claims more than :data:`MAX_PIXELS`.
     """
+    from PIL import Image
+
     path = Path(path)
     if not path.is_file():
         raise MonobinoError(f"{path}: file not found")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path) as im:
+                w, h = im.size
+    except Image.DecompressionBombError:
+        raise MonobinoError(f"{path}: the image claims more than {MAX_PIXELS} pixels; refused") from None
+    except OSError:
+        raise MonobinoError(f"{path}: not an image file, or unreadable") from None
+    if w <= 0 or h <= 0 or w * h > MAX_PIXELS:
+        raise MonobinoError(f"{path}: the image claims {w}x{h} pixels (at most {MAX_PIXELS} are read); refused")
+    return w, h
+
+
+def read_stored(path: str | Path, size: tuple[int, int] | None = None, size_of: str = "") -> np.ndarray:
+    """Decode an image file as stored: (H, W) or (H, W, C) uint8 / uint16 (colour in OpenCV's BGR order).
+
+    The header is read first (:func:`image_size`): an image larger than :data:`MAX_PIXELS`, or
+    not of ``size`` when one is given, is refused before it is decoded.
+
+    Args:
+        path: the file.
+        size: the (width, height) it must have, or None.
+        size_of: what ``size`` is, for the message (e.g. ``"rig.yaml image_size"``).
+
+    Raises:
+        MonobinoError: the file is missing, unreadable, truncated, too large or not of ``size``.
+    """
+    path = Path(path)
+    w, h = image_size(path)
+    if size is not None and (w, h) != tuple(size):
+        raise MonobinoError(f"{path}: size {w}x{h} differs from {size_of or 'the expected size'} {size[0]}x{size[1]}")
     data = np.fromfile(path, dtype=np.uint8)
+    # A truncated PNG or JPEG is refused here, before libpng / libjpeg print their own complaint
+    # (and libjpeg returns half an image).
+    if data[:8].tobytes() == b"\x89PNG\r\n\x1a\n" and data[-12:].tobytes() != _PNG_END:
+        raise MonobinoError(f"{path}: truncated PNG (no end marker)")
+    if data[:2].tobytes() == b"\xff\xd8" and b"\xff\xd9" not in data[-64:].tobytes():
+        raise MonobinoError(f"{path}: truncated JPEG (no end marker)")
     img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
     if img is None:
         raise MonobinoError(f"{path}: unreadable or truncated image")
     return img
 
 
-def read_image(path: str | Path, grey: bool = False) -> np.ndarray:
+def read_image(path: str | Path, grey: bool = False, size: tuple[int, int] | None = None,
+               size_of: str = "") -> np.ndarray:
     """Read an 8- or 16-bit image as float32 in [0, 1].
 
     Args:
         path: the file.
         grey: convert colour to grey (OpenCV's BT.601 weights).
+        size: the (width, height) it must have (checked from the header, before decoding), or None.
+        size_of: what ``size`` is, for the message.
 
     Returns:
         (H, W) float32 if ``grey`` or the file is grey, else (H, W, 3) float32 RGB.
@@ -44,7 +93,7 @@ def read_image(path: str | Path, grey: bool = False) -> np.ndarray:
     Raises:
         MonobinoError: the file is missing, unreadable or truncated.
     """
-    img = read_stored(path)
+    img = read_stored(path, size, size_of)
     if img.dtype == np.uint8:
         out = img.astype(np.float32) / 255.0
     elif img.dtype == np.uint16:
@@ -105,9 +154,9 @@ def write_depth_png(path: str | Path, depth_m: np.ndarray) -> None:
     atomic_write_bytes(path, _encode_png(mm.astype(np.uint16), path))
 
 
-def read_depth_png(path: str | Path) -> np.ndarray:
-    """Read a uint16-millimetre depth PNG → (H, W) float32 metres, NaN where 0."""
-    img = read_stored(path)
+def read_depth_png(path: str | Path, size: tuple[int, int] | None = None, size_of: str = "") -> np.ndarray:
+    """Read a uint16-millimetre depth PNG → (H, W) float32 metres, NaN where 0 (``size``: as :func:`read_stored`)."""
+    img = read_stored(path, size, size_of)
     if img.dtype != np.uint16 or img.ndim != 2:
         raise MonobinoError(f"{path}: a depth PNG must be single-channel 16-bit (got {img.dtype}, {img.shape})")
     d = img.astype(np.float32) / 1000.0
@@ -127,19 +176,56 @@ def write_pfm(path: str | Path, data: np.ndarray) -> None:
     atomic_write_bytes(path, buf.tobytes())
 
 
-def read_pfm(path: str | Path) -> np.ndarray:
+def _header_tokens(head: bytes, n: int) -> tuple[list[bytes], int]:
+    """The first ``n`` whitespace-separated tokens of a header and the offset just past the single
+    whitespace byte that ends the last one (where a PFM's data starts)."""
+    tokens, i = [], 0
+    while len(tokens) < n and i < len(head):
+        while i < len(head) and head[i : i + 1].isspace():
+            i += 1
+        j = i
+        while j < len(head) and not head[j : j + 1].isspace():
+            j += 1
+        if j > i:
+            tokens.append(head[i:j])
+        i = j
+    return tokens, i + 1
+
+
+def read_pfm(path: str | Path, size: tuple[int, int] | None = None, size_of: str = "") -> np.ndarray:
     """Read a PFM file ('Pf' grey or 'PF' colour, the file's first channel kept) → (H, W) float32,
-    top row first (OpenCV's decoder: either byte order).
+    top row first, either byte order (a negative scale is little-endian).
+
+    The header is checked against the file's length (and ``size``, when given) before anything
+    is allocated.
 
     Raises:
-        MonobinoError: missing file, not a PFM file, or truncated data.
+        MonobinoError: missing file, not a PFM file, a header claiming an impossible or too large
+            size, truncated data, or not of ``size``.
     """
     path = Path(path)
     if not path.is_file():
         raise MonobinoError(f"{path}: file not found")
-    raw = np.fromfile(path, dtype=np.uint8)
-    img = cv2.imdecode(raw, cv2.IMREAD_UNCHANGED) if raw[:2].tobytes() in (b"Pf", b"PF") else None
-    if img is None or img.dtype != np.float32:
-        raise MonobinoError(f"{path}: not a PFM file, or truncated")
-    # OpenCV returns colour as B, G, R: the file's first channel (R) is the last.
-    return np.ascontiguousarray(img[..., -1] if img.ndim == 3 else img)
+    with open(path, "rb") as f:
+        head = f.read(256)
+        fields, offset = _header_tokens(head, 4)
+        try:
+            kind, w, h, scale = fields[0], int(fields[1]), int(fields[2]), float(fields[3])
+        except (IndexError, ValueError):
+            raise MonobinoError(f"{path}: not a PFM file (header 'Pf W H SCALE')") from None
+        if kind not in (b"Pf", b"PF") or not np.isfinite(scale) or scale == 0:
+            raise MonobinoError(f"{path}: not a PFM file (header 'Pf W H SCALE')")
+        if w <= 0 or h <= 0 or w * h > MAX_PIXELS:
+            raise MonobinoError(f"{path}: the PFM header claims {w}x{h} pixels; refused")
+        if size is not None and (w, h) != tuple(size):
+            raise MonobinoError(f"{path}: size {w}x{h} differs from {size_of or 'the expected size'} "
+                                f"{size[0]}x{size[1]}")
+        channels = 3 if kind == b"PF" else 1
+        n = w * h * channels
+        f.seek(offset)
+        raw = f.read(4 * n + 1)
+    if len(raw) < 4 * n:
+        raise MonobinoError(f"{path}: truncated PFM data ({len(raw)} of {4 * n} bytes)")
+    data = np.frombuffer(raw[: 4 * n], dtype="<f4" if scale < 0 else ">f4").reshape(h, w, channels)
+    # PFM stores the bottom row first.
+    return np.ascontiguousarray(data[::-1, :, 0], dtype=np.float32)

@@ -110,7 +110,7 @@ def capture(source: FrameSource, out: Path, frames: int = 1, calibration: Path |
                     raise MonobinoError(f"realsense: a {name} frame is {img.shape[1]}x{img.shape[0]}, the stream "
                                         f"is {rgb_cam.width}x{rgb_cam.height}")
             folder = out / f"frame_{k:04d}"
-            with atomic_output_dir(folder) as stage:
+            with atomic_output_dir(folder, "capture") as stage:
                 write_image(stage / "rgb.png", rgb.astype(np.float32) / 255)
                 write_image(stage / "ir.png", ir_on.astype(np.float32) / 255)
                 write_image(stage / "ir_off.png", ir_off.astype(np.float32) / 255)

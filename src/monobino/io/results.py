@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -21,8 +22,11 @@ from monobino.threads import available_cpus
 def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m: np.ndarray,
                  msl_depth_m: np.ndarray, method: str, projector: str = "on",
                  timings: dict[str, float] | None = None, msl_confidence: np.ndarray | None = None,
-                 outputs: str = "all") -> None:
+                 outputs: str = "all", inputs: Iterable[Path] = ()) -> None:
     """Write a method's result into ``out_dir`` as one atomic replacement of the folder.
+
+    ``out_dir`` is refused (:func:`monobino.atomic.check_output`) when it is a file, one of
+    ``inputs`` (the capture folder, a model file) or a folder that holds one, or a folder of other files.
 
     ``outputs="depth"`` writes only the measurements (``disparity.pfm``, ``depth.png``,
     ``msl_depth.png``, ``msl_confidence.png``, ``rig.yaml``): what a loop over many frames keeps.
@@ -43,7 +47,7 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
     if gt is not None and np.isfinite(gt).any():
         lo, hi = np.nanpercentile(gt, [1, 99])
     # The files are independent: PNG encoding releases the GIL, so they are written by a few threads.
-    with atomic_output_dir(out_dir) as stage, ThreadPoolExecutor(available_cpus()) as pool:
+    with atomic_output_dir(out_dir, "run", inputs) as stage, ThreadPoolExecutor(available_cpus()) as pool:
         jobs = [pool.submit(write_pfm, stage / "disparity.pfm", disparity),
                 pool.submit(write_depth_png, stage / "depth.png", depth_m),
                 pool.submit(write_depth_png, stage / "msl_depth.png", msl_depth_m)]

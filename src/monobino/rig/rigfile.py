@@ -37,6 +37,62 @@ reference_distance_m: 0.80
 """
 
 
+MAX_RIG_BYTES = 1 << 20
+"""Largest rig file read (a real one is under 2 KB)."""
+MAX_IMAGE_SIDE = 16384
+"""Largest image width or height a rig may declare, pixels."""
+FOCAL_RANGE = (0.1, 50.0)
+"""Focal length as a multiple of the image side (fx of the width, fy of the height): 157 to 1.1
+degrees of field of view."""
+BASELINE_RANGE_M = (0.001, 2.0)
+"""Stereo and structured-light baselines, metres."""
+REFERENCE_RANGE_M = (0.1, 20.0)
+"""Distance of the reference wall, metres."""
+MAX_ROTATION_DEG = 30.0
+"""Largest rotation between the RGB and IR cameras, and largest angle of the stereo baseline to the
+RGB camera's x axis: a rig beyond either is not a left–right stereo pair."""
+MAX_TANGENTIAL = 0.1
+"""Largest |p1|, |p2| of a lens (real lenses: below 0.01)."""
+
+
+class _RigLoader(yaml.SafeLoader):
+    """YAML's safe loader without aliases: a rig file never needs one, and a few bytes of nested
+    aliases can expand to billions of nodes."""
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            mark = self.peek_event().start_mark
+            raise yaml.composer.ComposerError(None, None, "aliases are not allowed in a rig file", mark)
+        return super().compose_node(parent, index)
+
+
+def _in_range(value: float, lo: float, hi: float, where: str, unit: str = "") -> float:
+    if not lo <= value <= hi:
+        raise MonobinoError(f"{where}: {value:g}{unit} is outside the physical range [{lo:g}, {hi:g}]{unit}")
+    return value
+
+
+def _check_lens(cam: PinholeCamera, where: str) -> None:
+    """Refuse a distortion model that folds over inside the image (no real lens does): the radial
+    mapping r -> r_d must rise until it reaches the image's corners."""
+    k = list(cam.dist) + [0.0] * (8 - len(cam.dist))
+    k1, k2, p1, p2, k3, k4, k5, k6 = k[:8]
+    if max(abs(p1), abs(p2)) > MAX_TANGENTIAL:
+        raise MonobinoError(f"{where}: tangential distortion p1, p2 = {p1:g}, {p2:g} (|p| <= {MAX_TANGENTIAL})")
+    corners = np.array([[0, 0], [cam.width, 0], [0, cam.height], [cam.width, cam.height]], float)
+    r_corner = float(np.max(np.hypot((corners[:, 0] - cam.cx) / cam.fx, (corners[:, 1] - cam.cy) / cam.fy)))
+    r = np.linspace(0.0, 4.0 * r_corner, 4001)
+    r2 = r * r
+    num = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
+    den = 1 + k4 * r2 + k5 * r2**2 + k6 * r2**3
+    rd = r * num / np.where(den > 0, den, np.nan)
+    rising = np.isfinite(rd) & (np.diff(rd, prepend=-1.0) > 0)
+    first_fold = int(np.argmin(rising)) if not rising.all() else len(r)
+    if not np.any(rd[:first_fold] >= r_corner):
+        raise MonobinoError(f"{where}: the distortion {[round(x, 6) for x in cam.dist]} folds over before the "
+                            "image's corners (not a real lens)")
+
+
 def _where(source: str, field_name: str) -> str:
     return f"{source}: field '{field_name}'"
 
@@ -65,7 +121,18 @@ def _camera(d: Any, size: tuple[int, int], source: str, name: str) -> PinholeCam
         raise MonobinoError(f"{_where(source, name + '.dist')}: expected 4, 5 or 8 numbers, got {dist!r}")
     dist = [_number(x, _where(source, f"{name}.dist[{i}]")) for i, x in enumerate(dist)]
     dist = (dist + [0.0] * 5)[: max(5, len(dist))]
-    return PinholeCamera(size[0], size[1], vals["fx"], vals["fy"], vals["cx"], vals["cy"], tuple(dist))
+    w, h = size
+    lo, hi = FOCAL_RANGE
+    _in_range(vals["fx"], lo * w, hi * w, _where(source, name + ".fx"), " px")
+    _in_range(vals["fy"], lo * h, hi * h, _where(source, name + ".fy"), " px")
+    if not 0.5 <= vals["fx"] / vals["fy"] <= 2.0:
+        raise MonobinoError(f"{_where(source, name + '.fy')}: fx / fy = {vals['fx'] / vals['fy']:.3g} (pixels are "
+                            "never that far from square; expected 0.5 to 2)")
+    _in_range(vals["cx"], -0.25 * w, 1.25 * w, _where(source, name + ".cx"), " px")
+    _in_range(vals["cy"], -0.25 * h, 1.25 * h, _where(source, name + ".cy"), " px")
+    cam = PinholeCamera(w, h, vals["fx"], vals["fy"], vals["cx"], vals["cy"], tuple(dist))
+    _check_lens(cam, _where(source, name + ".dist"))
+    return cam
 
 
 def _transform(value: Any, where: str) -> np.ndarray:
@@ -102,17 +169,30 @@ def rig_from_dict(d: Any, source: str = "rig") -> Rig:
     if (
         not isinstance(size, (list, tuple))
         or len(size) != 2
-        or not all(isinstance(s, int) and not isinstance(s, bool) and s > 0 for s in size)
+        or not all(isinstance(s, int) and not isinstance(s, bool) and 16 <= s <= MAX_IMAGE_SIDE for s in size)
     ):
-        raise MonobinoError(f"{_where(source, 'image_size')}: expected [width, height] positive integers, got {size!r}")
+        raise MonobinoError(f"{_where(source, 'image_size')}: expected [width, height], integers from 16 to "
+                            f"{MAX_IMAGE_SIDE}, got {size!r}")
     size = (int(size[0]), int(size[1]))
     rgb = _camera(d["rgb"], size, source, "rgb")
     ir = _camera(d["ir"], size, source, "ir")
     T_ir_from_rgb = _transform(d["T_ir_from_rgb"], _where(source, "T_ir_from_rgb"))
     T_projector_from_ir = _transform(d["T_projector_from_ir"], _where(source, "T_projector_from_ir"))
     z_ref = _number(d["reference_distance_m"], _where(source, "reference_distance_m"), positive=True)
-    if np.linalg.norm(T_ir_from_rgb[:3, 3]) < 1e-4:
-        raise MonobinoError(f"{_where(source, 'T_ir_from_rgb')}: the stereo baseline is zero")
+    _in_range(z_ref, *REFERENCE_RANGE_M, _where(source, "reference_distance_m"), " m")
+    where = _where(source, "T_ir_from_rgb")
+    R = T_ir_from_rgb[:3, :3]
+    angle = np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)))
+    if angle > MAX_ROTATION_DEG:
+        raise MonobinoError(f"{where}: the cameras are turned {angle:.1f} degrees to each other (at most "
+                            f"{MAX_ROTATION_DEG:g} for a stereo pair)")
+    centre = -R.T @ T_ir_from_rgb[:3, 3]  # the IR camera's centre in the RGB frame
+    baseline = float(np.linalg.norm(centre))
+    _in_range(baseline, *BASELINE_RANGE_M, where + " (stereo baseline)", " m")
+    off_axis = np.degrees(np.arccos(min(1.0, abs(centre[0]) / baseline)))
+    if off_axis > MAX_ROTATION_DEG:
+        raise MonobinoError(f"{where}: the IR camera is offset {np.round(centre, 4).tolist()} m, {off_axis:.1f} "
+                            f"degrees from the RGB camera's x axis (at most {MAX_ROTATION_DEG:g}: a left-right pair)")
     projector = Projector()
     if "projector" in d and d["projector"] is not None:
         p = d["projector"]
@@ -147,6 +227,8 @@ def rig_from_dict(d: Any, source: str = "rig") -> Rig:
                                 f"{normal.round(4).tolist()}")
     rig = Rig(rgb, ir, T_ir_from_rgb, T_projector_from_ir, z_ref, projector, normal)
     c = rig.projector_centre_in_ir
+    _in_range(float(np.linalg.norm(c)), *BASELINE_RANGE_M, _where(source, "T_projector_from_ir") +
+              " (projector offset)", " m")
     if abs(c[0]) < 1e-4 or np.hypot(c[1], c[2]) > 0.05 * abs(c[0]):
         raise MonobinoError(
             f"{_where(source, 'T_projector_from_ir')}: the projector must be offset along the IR camera's x axis "
@@ -185,17 +267,22 @@ def load_rig(path: str | Path) -> Rig:
     """
     path = Path(path)
     try:
-        text = path.read_text()
+        if path.stat().st_size > MAX_RIG_BYTES:
+            raise MonobinoError(f"{path}: {path.stat().st_size} bytes, not a rig file (at most {MAX_RIG_BYTES})")
+        text = path.read_bytes().decode("utf-8")
     except FileNotFoundError:
         raise MonobinoError(f"{path}: rig file not found") from None
+    except UnicodeDecodeError as e:
+        raise MonobinoError(f"{path}: not UTF-8 text (byte {e.start}); a rig file is YAML text") from None
     except OSError as e:
         raise MonobinoError(f"{path}: cannot read rig file ({e.strerror})") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_RigLoader)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         at = f" at line {mark.line + 1}" if mark is not None else ""
-        raise MonobinoError(f"{path}: malformed YAML{at}") from None
+        problem = getattr(e, "problem", None)
+        raise MonobinoError(f"{path}: malformed YAML{at}" + (f" ({problem})" if problem else "")) from None
     return rig_from_dict(data, source=str(path))
 
 

@@ -72,7 +72,7 @@ def write_sequence(seq: Sequence, folder: str | Path) -> None:
     """The capture folder plus ``sequence/left_NNNN.png`` and ``right_NNNN.png``, written atomically."""
     folder = Path(folder)
     write_capture(seq.capture, folder)
-    with atomic_output_dir(folder / SEQUENCE_DIR) as tmp:
+    with atomic_output_dir(folder / SEQUENCE_DIR, "sequence") as tmp:
         for i, (l, r) in enumerate(zip(seq.left, seq.right)):
             write_image(tmp / f"left_{i:04d}.png", l)
             write_image(tmp / f"right_{i:04d}.png", r)

@@ -38,7 +38,7 @@ def run_spacetime(capture_dir: Path, out: Path, frames: int | None = None, cfg: 
     depth = rect.depth_to_original_rgb(disparity_to_depth(res.disparity, rect.baseline_m, rect.focal_px))
     summary = {"frames": int(len(seq.left)), "density": float(np.isfinite(disp).mean())}
     gt = seq.capture.gt.disparity if seq.capture.gt is not None else None
-    with atomic_output_dir(out) as tmp:
+    with atomic_output_dir(out, "spacetime", (capture_dir,)) as tmp:
         write_pfm(tmp / "disparity.pfm", disp)
         write_depth_png(tmp / "depth.png", depth)
         write_image(tmp / "disparity_preview.png", colorize(disp))

@@ -11,6 +11,7 @@ Kinect-class devices compute depth below the sensor's resolution.
 
 from __future__ import annotations
 
+import warnings
 import zlib
 from dataclasses import dataclass
 
@@ -18,7 +19,7 @@ import cv2
 import numba as nb
 import numpy as np
 
-from monobino.errors import MonobinoError, check_image, check_same_size
+from monobino.errors import MonobinoError, MonobinoWarning, check_image, check_same_size
 from monobino.reproject.disparity import MIN_DEPTH_M
 from monobino.rig import Rig
 from monobino.structured_light.depth import depth_to_msl_disparity
@@ -26,6 +27,11 @@ from monobino.structured_light.detect import detect_dots, dot_density
 from monobino.structured_light.match import block_match, pad_reference
 
 _REFERENCE_CACHE: dict = {}
+MIN_REFERENCE_DOTS = 100
+"""Fewest projector dots the reference image must show for structured light to run (a projector
+casts thousands); with fewer, structured light is off and the stereo matchers run alone."""
+MAX_WINDOW = 255
+"""Largest matching window side the block matcher takes, pixels of the matching level."""
 
 
 @dataclass(frozen=True)
@@ -126,6 +132,8 @@ class PreparedReference:
     z_factor: np.ndarray | None
     inv_z_ref: np.ndarray
     f_b: float
+    has_dots: bool = True
+    """False when the reference shows too few dots (:data:`MIN_REFERENCE_DOTS`): structured light is off."""
 
 
 def _rotation_to_x(c: np.ndarray) -> np.ndarray:
@@ -286,16 +294,25 @@ def prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig = MSLCo
         H, back, z_factor = _back_maps(rig, R)
         ref = cv2.warpPerspective(ref, H, (ref.shape[1], ref.shape[0]), flags=cv2.INTER_LINEAR, borderValue=0.0)
     # The dot spacing, measured where it is cheap and certain: blobs of the full-size reference.
-    spacing = 1.0 / np.sqrt(max(dot_density(detect_dots(ref, 3, 4.0, 0.5)), 1e-6))
+    density = dot_density(detect_dots(ref, 3, 4.0, 0.5))
+    spacing = 1.0 / np.sqrt(max(density, 1e-6))
     level = 0
     while spacing / 2**level > config.max_dot_spacing_px and level < 3:
         level += 1
     win = config.window or 2 * int(round((np.sqrt(config.dots_per_window) * spacing / 2**level - 1) / 2)) + 1
     win = max(win, 5)
-    ref_b = _detect(_downsample(ref, level), config, spacing, level)
     ct_min, cn = _shift_range(rig, inv, f_b, config, min_depth_m, level)
-    padded = pad_reference(ref_b, ct_min, cn, win // 2)
-    prep = PreparedReference(level, win // 2, ct_min, cn, padded, float(spacing), H, back, z_factor, inv, f_b)
+    n_dots = int(round(density * ref.size))
+    if n_dots < MIN_REFERENCE_DOTS or win > MAX_WINDOW:
+        warnings.warn(MonobinoWarning(
+            f"reference image: {n_dots} projector dots found (at least {MIN_REFERENCE_DOTS} needed, spread over the "
+            "image): structured light is off, stereo runs alone"), stacklevel=2)
+        prep = PreparedReference(level, win // 2, ct_min, cn, np.zeros((1, 1), np.uint8), float(spacing), H, back,
+                                 z_factor, inv, f_b, has_dots=False)
+    else:
+        ref_b = _detect(_downsample(ref, level), config, spacing, level)
+        padded = pad_reference(ref_b, ct_min, cn, win // 2)
+        prep = PreparedReference(level, win // 2, ct_min, cn, padded, float(spacing), H, back, z_factor, inv, f_b)
     if len(_REFERENCE_CACHE) >= 4:
         _REFERENCE_CACHE.pop(next(iter(_REFERENCE_CACHE)))
     _REFERENCE_CACHE[key] = prep
@@ -351,6 +368,9 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
     check_same_size(ir.shape, reference.shape, "ir", "reference")
     _check(config, min_depth_m)
     prep = prepare_reference(reference, rig, config, min_depth_m) if prepared is None else prepared
+    if not prep.has_dots:
+        nothing = np.full(ir.shape, np.nan, np.float32)
+        return MSLResult(nothing, nothing.copy(), np.zeros(ir.shape, bool), np.zeros(ir.shape, np.float32))
     live = np.ascontiguousarray(ir, dtype=np.float32)
     if rig.ir.has_distortion:
         live = cv2.undistort(live, rig.ir.K, rig.ir.D)
