@@ -220,7 +220,7 @@ CASES = [
     Case("ir truncated", truncate("ir.png", 0.5), r"ir.png: truncated PNG"),
     Case("rgb a truncated JPEG", lambda cap, tmp: (cap / "rgb.png").write_bytes(
         cv2.imencode(".jpg", read_stored(cap / "rgb.png"))[1].tobytes()[:5000]), r"rgb.png: truncated JPEG"),
-    Case("ir wrong size", resize("ir.png"), r"ir.png: size 90x100 differs from rig.yaml image_size 320x240"),
+    Case("ir wrong size", resize("ir.png"), r"ir.png: size 90x100 differs from the IR camera.s image_size 320x240"),
     Case("reference claims 100000x100000", write_file("reference.png", png_header(100000, 100000)),
          r"reference.png: (the image claims|size 100000x100000 differs)"),
     Case("rgb claims 10000x10000", write_file("rgb.png", png_header(10000, 10000)),

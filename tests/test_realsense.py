@@ -76,7 +76,7 @@ def test_capture_without_calibration_writes_frames_and_the_cameras(tmp_path, tin
     (folder,) = capture(Recorded(tiny_capture), tmp_path / "out", settle_frames=0)
     assert sorted(p.name for p in folder.iterdir()) == [MARKER, "device.yaml", "ir.png", "ir_off.png", "rgb.png"]
     cams = yaml.safe_load((folder / "device.yaml").read_text())
-    assert cams["image_size"] == list(tiny_capture.rig.image_size) and cams["ir"]["fx"] == tiny_capture.rig.ir.fx
+    assert cams["rgb"]["image_size"] == list(tiny_capture.rig.rgb.size) and cams["ir"]["fx"] == tiny_capture.rig.ir.fx
 
 
 def test_capture_refuses_what_it_cannot_describe(tmp_path, tiny_capture):
@@ -89,6 +89,22 @@ def test_capture_refuses_what_it_cannot_describe(tmp_path, tiny_capture):
     cal.mkdir()
     save_rig(tiny_capture.rig.scaled(2.0), cal / "rig.yaml")
     write_image(cal / "reference.png", np.zeros((10, 10), np.float32))
-    with pytest.raises(MonobinoError, match="the streams are"):
+    with pytest.raises(MonobinoError, match="its IR camera is 640x480, the IR stream 320x240"):
         capture(Recorded(tiny_capture), tmp_path / "b", calibration=cal)
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_capture_keeps_each_stream_at_its_native_size(tmp_path):
+    from monobino.rig import preset
+    from monobino.simulate import SimConfig, simulate_capture
+
+    cap = simulate_capture(preset("d415-quarter"), 5, SimConfig())
+    cal = tmp_path / "cal"
+    cal.mkdir()
+    save_rig(cap.rig, cal / "rig.yaml")
+    write_image(cal / "reference.png", cap.reference)
+    folder = capture(Recorded(cap), tmp_path / "out", frames=1, calibration=cal, settle_frames=0)[0]
+    got = read_capture(folder)
+    assert got.rgb.shape == (270, 480, 3) and got.ir.shape == got.ir_off.shape == (180, 320)
+    assert got.rig.rgb.size == (480, 270) and got.rig.ir.size == (320, 180)
+    assert np.isfinite(run_pipeline(got).depth_m).mean() > 0.9

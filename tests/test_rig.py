@@ -130,16 +130,19 @@ def test_maps_back_to_original_rgb_pixels_and_depth(ir_left):
 
     rig = _rotated_rig(ir_left)
     rect = rectification(rig)
-    w, h = rect.size
-    u, _ = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    wr, hr = rect.size
+    w, h = rig.rgb.size
+    # The rectified grid keeps the RGB focal length and holds the whole image: nothing is cropped.
+    assert rect.focal_px == rig.rgb.fx and rect.rgb_size == (w, h)
+    u, _ = np.meshgrid(np.arange(wr, dtype=np.float32), np.arange(hr, dtype=np.float32))
     back = rect.to_original_rgb(u)
-    # The rectified column of an original pixel is what the back map says it is.
+    # The rectified column of an original pixel is what the back map says it is, for every pixel.
     ok = np.isfinite(back)
-    assert ok.mean() > 0.8  # alpha=0 rectification crops the borders
+    assert ok.all()
     np.testing.assert_allclose(back[ok], np.rint(rect.back_maps[0][ok]), atol=0.51)
     # A plane at z = 2 m in the rectified frame, seen from the original RGB camera: each original
     # pixel's ray meets it at the depth that the 3-D geometry gives.
-    depth = rect.depth_to_original_rgb(np.full((h, w), 2.0, np.float32))
+    depth = rect.depth_to_original_rgb(np.full((hr, wr), 2.0, np.float32))
     uu, vv = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
     xy = cv2.undistortPoints(np.stack([uu.ravel(), vv.ravel()], -1)[:, None], rig.rgb.K, rig.rgb.D).reshape(h, w, 2)
     rays = np.dstack([xy, np.ones((h, w))])

@@ -26,7 +26,7 @@ from monobino.simulate.render import SimConfig
 from monobino.spacetime.stereo import SpacetimeConfig
 from monobino.training.config import TRAIN_PRESETS
 
-Preset = Literal["half", "full"]
+Preset = Literal["half", "full", "d415", "d415-quarter"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,10 @@ class RunArgs:
     outputs: Literal["all", "depth"] = "all"
     """``all``: the measurements, pictures, point cloud and report.html; ``depth``: only the
     measurements (disparity.pfm, depth.png, msl_depth.png, msl_confidence.png, rig.yaml), for many frames."""
+    undistort: bool = False
+    """Write depth, disparity, the RGB image and the cloud on the RGB camera's undistorted pinhole
+    grid (same K, no distortion), so that K alone (intrinsics.json, camera_info.yaml) back-projects
+    depth.png exactly; default: the original, distorted RGB pixels."""
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
     """Stage settings."""
 
@@ -65,7 +69,7 @@ class SimulateArgs:
     seed: int = 0
     """Seed of the first scene; scene i uses seed + i."""
     preset: Preset = "half"
-    """Rig preset: half (640×480) or full (the paper's 1280×960 prototype)."""
+    """Rig preset: half (640×480), full (the paper's 1280×960 prototype), d415 (a RealSense D415 as this device: RGB 1920×1080, IR 1280×720, a rotated pair) or d415-quarter (the same at a quarter size)."""
     rig: Path | None = None
     """A rig file to simulate instead of a preset."""
     sim: Annotated[SimConfig, tyro.conf.arg(name="")] = field(default_factory=SimConfig)
@@ -178,10 +182,14 @@ class CaptureArgs:
     calibration: Path | None = None
     """A ``monobino calibrate`` output for this device (rig.yaml, reference.png): the emitter's pose
     and the reference image. Without it the frames get device.yaml (the cameras only), for calibration."""
-    width: int = 640
-    """Width of both streams, pixels."""
-    height: int = 480
-    """Height of both streams, pixels."""
+    width: int = 1920
+    """Width of the RGB stream, pixels (the default is a D415's native colour size)."""
+    height: int = 1080
+    """Height of the RGB stream, pixels."""
+    ir_width: int = 1280
+    """Width of the IR stream, pixels (the default is a D4xx's native IR size)."""
+    ir_height: int = 720
+    """Height of the IR stream, pixels."""
     fps: int = 30
     """Frame rate of both streams."""
     ir_index: int = 2
@@ -228,7 +236,7 @@ def cmd_run(args: RunArgs) -> None:
     from monobino.io.capture import find_captures, read_capture
     from monobino.io.report import write_index
     from monobino.io.results import write_result
-    from monobino.pipeline import DEFAULT_METHOD, check_method, run_pipeline
+    from monobino.pipeline import DEFAULT_METHOD, check_method, rig_disparity_range, run_pipeline
 
     method = args.method or DEFAULT_METHOD
     check_method(method)
@@ -260,6 +268,8 @@ def cmd_run(args: RunArgs) -> None:
                 t0 = time.perf_counter()
                 res = run_pipeline(capture, method, args.pipeline, projector=args.projector)
                 seconds = time.perf_counter() - t0
+                rect = res.rectification
+                seen = 100 * rect.ir_coverage(rig_disparity_range(rect, args.pipeline.min_depth_m)).mean()
             except Exception as e:  # one bad capture of many is reported and skipped, whatever it raised
                 if single:
                     raise
@@ -269,16 +279,18 @@ def cmd_run(args: RunArgs) -> None:
             if writing is not None:
                 _finish_write(writing, single, skip)
             writing = writer.submit(
-                lambda out=out, capture=capture, res=res, seconds=seconds: write_result(
+                lambda out=out, capture=capture, res=res, seconds=seconds, seen=seen: write_result(
                     out, capture, res.disparity, res.depth_m, res.msl_depth_m, method, args.projector,
                     {"pipeline (rectify, structured light, hints, matching)": seconds},
-                    res.msl_confidence(capture.rig), args.outputs, inputs))
+                    res.msl_confidence(capture.rig), args.outputs, inputs, args.undistort,
+                    [("RGB pixels the IR camera can see", f"{seen:.1f}%")]))
             writing.folder = folder
             page = "report.html" if args.outputs == "all" else "depth.png"
             done.append((folder.name, f"{folder.name}/{page}", f"{100 * np.isfinite(res.depth_m).mean():.1f}%"))
             finished.append(time.perf_counter())
-            print(f"{folder.name}: {method}: {100 * np.isfinite(res.disparity).mean():.1f}% of pixels with depth, "
-                  f"structured light {100 * res.msl.density:.1f}%, {seconds:.2f} s; writing {out}")
+            print(f"{folder.name}: {method}: {100 * np.isfinite(res.disparity).mean():.1f}% of pixels with depth "
+                  f"(the IR camera sees {seen:.1f}% of the RGB image), structured light {100 * res.msl.density:.1f}%, "
+                  f"{seconds:.2f} s; writing {out}")
         if writing is not None:
             _finish_write(writing, single, skip)
     if single:
@@ -516,22 +528,18 @@ def cmd_capture(args: CaptureArgs) -> None:
 
     inputs = (args.calibration,) if args.calibration is not None else ()
     output_folder(args.out, "captures", inputs)
-    written = capture(RealSenseSource(args.width, args.height, args.fps, args.ir_index), args.out, args.frames,
+    written = capture(RealSenseSource(args.width, args.height, args.fps, args.ir_index, args.ir_width, args.ir_height),
+                      args.out, args.frames,
                       args.calibration)
     kind = "capture folders" if args.calibration else "frames for calibration (device.yaml: the cameras)"
     print(f"{len(written)} {kind} in {args.out}")
 
 
 def cmd_rig(args: RigArgs) -> None:
-    from monobino.rig import TEMPLATE, load_rig, preset, rig_to_dict
+    from monobino.rig import TEMPLATE, load_rig, preset, rig_summary, rig_to_dict
 
     if args.check is not None:
-        rig = load_rig(args.check)
-        w, h = rig.image_size
-        print(f"{args.check}: ok: {w}x{h}, stereo baseline {1000 * rig.stereo_baseline_m:.2f} mm, "
-              f"projector baseline {1000 * rig.msl_baseline_m:.2f} mm "
-              f"({'left' if rig.msl_shift_sign > 0 else 'right'} of the IR camera), Z_ref {rig.reference_distance_m} m, "
-              f"{'rectified' if rig.is_rectified else 'needs rectification'}")
+        print(f"{args.check}: ok: {rig_summary(load_rig(args.check))}")
     elif args.preset is not None:
         print(yaml.safe_dump(rig_to_dict(preset(args.preset)), sort_keys=False, default_flow_style=None), end="")
     else:

@@ -152,7 +152,8 @@ def msl_hints(ir: np.ndarray, capture: Capture, rect: Rectification, config: MSL
     """
     if msl is None:
         msl = msl_depth(ir, capture.reference, capture.rig, config, min_depth_m)
-    z_rect = ir_depth_to_rgb(msl.depth_m, capture.rig, K_rect=rect.K, R_rect_from_rgb=rect.R_rect_from_rgb)
+    z_rect = ir_depth_to_rgb(msl.depth_m, capture.rig, K_rect=rect.K, R_rect_from_rgb=rect.R_rect_from_rgb,
+                             size=rect.size)
     return z_rect, depth_to_disparity(z_rect, rect.baseline_m, rect.focal_px), msl
 
 
@@ -171,7 +172,7 @@ def msl_guide(msl: MSLResult, rig: Rig, rect: Rectification) -> np.ndarray | Non
     """
     if msl.guide_depth_m is None:
         return None
-    z = ir_depth_to_rgb(msl.guide_depth_m, rig, K_rect=rect.K, R_rect_from_rgb=rect.R_rect_from_rgb)
+    z = ir_depth_to_rgb(msl.guide_depth_m, rig, K_rect=rect.K, R_rect_from_rgb=rect.R_rect_from_rgb, size=rect.size)
     return depth_to_disparity(z, rect.baseline_m, rect.focal_px)
 
 
@@ -241,6 +242,8 @@ class DepthStream:
                  config: PipelineConfig = PipelineConfig()):
         check_method(method)
         check_image(reference, "H W", name="reference")
+        w, h = rig.ir.size
+        check_same_size((h, w), reference.shape, "the IR camera (rig)", "reference")
         self.rig, self.reference, self.method, self.config = rig, reference, method, config
         self.rect = rectification(rig)
         self.num_disparities = rig_disparity_range(self.rect, config.min_depth_m)
@@ -267,7 +270,8 @@ class DepthStream:
         """
         check_image(rgb, "H W 3", name="rgb")
         check_image(ir, "H W", name="ir")
-        check_same_size(self.reference.shape, rgb.shape, "reference", "rgb")
+        w, h = self.rig.rgb.size
+        check_same_size((h, w), rgb.shape, "the RGB camera (rig)", "rgb")
         check_same_size(self.reference.shape, ir.shape, "reference", "ir")
         cfg, rect, rig = self.config, self.rect, self.rig
         self.timings = {}
@@ -293,7 +297,8 @@ class DepthStream:
             left, right = rect.rectify_rgb(rgb), rect.rectify_ir(ir)
             lap("rectify")
             guide = msl_guide(msl, rig, rect) if self.uses_guide else None
-            disp_rect = match_rectified(self.method, left, right, hints, self.num_disparities, cfg, hint_dense, guide)
+            disp_rect = rect.drop_unseen(
+                match_rectified(self.method, left, right, hints, self.num_disparities, cfg, hint_dense, guide))
             lap("matcher")
         depth_rect = disparity_to_depth(disp_rect, rect.baseline_m, rect.focal_px)
         result = DepthResult(

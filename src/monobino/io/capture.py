@@ -36,7 +36,8 @@ class GroundTruth:
 class Capture:
     """One frame of the device.
 
-    Images are float32 in [0, 1]: ``rgb`` (H, W, 3), ``ir``, ``ir_off`` and ``reference`` (H, W).
+    Images are float32 in [0, 1]: ``rgb`` (H, W, 3) at the RGB camera's size; ``ir``, ``ir_off`` and
+    ``reference`` (H_ir, W_ir) at the IR camera's size (the two may differ).
     """
 
     rgb: np.ndarray
@@ -49,7 +50,7 @@ class Capture:
 
 
 def _optional_mask(path: Path, size: tuple[int, int]) -> np.ndarray | None:
-    return read_image(path, size=size, size_of="rig.yaml image_size") > 0.5 if path.exists() else None
+    return read_image(path, size=size, size_of="the camera's image_size in rig.yaml") > 0.5 if path.exists() else None
 
 
 def find_captures(root: Path) -> list[Path]:
@@ -83,15 +84,18 @@ def read_capture(folder: str | Path) -> Capture:
     if not folder.is_dir():
         raise MonobinoError(f"{folder}: capture folder does not exist")
     rig = load_rig(folder / "rig.yaml")
-    w, h = size = rig.image_size
+    w, h = size = rig.rgb.size
     expected = (h, w)
-    # Every image's size is read from its header and checked before any is decoded.
+    # Every image's size is read from its header and checked before any is decoded: rgb.png against
+    # the RGB camera, the IR images against the IR camera (each may have its own size).
     named = {"rgb.png": False, "ir.png": True, "reference.png": True, "ir_off.png": True}
     present = {name: folder / name for name in named if name != "ir_off.png" or (folder / name).exists()}
-    for path in present.values():
-        got = image_size(path)
-        if got != size:
-            raise MonobinoError(f"{path}: size {got[0]}x{got[1]} differs from rig.yaml image_size {w}x{h}")
+    for name, path in present.items():
+        got, want = image_size(path), (rig.rgb.size if name == "rgb.png" else rig.ir.size)
+        if got != want:
+            camera = "RGB" if name == "rgb.png" else "IR"
+            raise MonobinoError(f"{path}: size {got[0]}x{got[1]} differs from the {camera} camera's image_size "
+                                f"{want[0]}x{want[1]} in rig.yaml")
     images = {name: read_image(path, grey=named[name]) for name, path in present.items()}
     rgb = images["rgb.png"]
     if rgb.ndim == 2:
@@ -100,7 +104,7 @@ def read_capture(folder: str | Path) -> Capture:
     gt = None
     gt_dir = folder / "gt"
     if (gt_dir / "disparity.pfm").exists() or (gt_dir / "depth.png").exists():
-        of = "rig.yaml image_size"
+        of, of_ir, size_ir = "the RGB camera's image_size", "the IR camera's image_size", rig.ir.size
         disp = read_pfm(gt_dir / "disparity.pfm", size, of) if (gt_dir / "disparity.pfm").exists() else None
         depth = read_depth_png(gt_dir / "depth.png", size, of) if (gt_dir / "depth.png").exists() else None
         if disp is None:
@@ -108,12 +112,12 @@ def read_capture(folder: str | Path) -> Capture:
         if depth is None:
             depth = np.full(expected, np.nan, np.float32)
         disp = _plausible_disparity(disp, w)
-        disp_ir = read_pfm(gt_dir / "disparity_ir.pfm", size, of) if (gt_dir / "disparity_ir.pfm").exists() else None
+        disp_ir = read_pfm(gt_dir / "disparity_ir.pfm", size_ir, of_ir) if (gt_dir / "disparity_ir.pfm").exists() else None
         if disp_ir is not None:
             disp_ir = _plausible_disparity(disp_ir, w)
-        depth_ir = read_depth_png(gt_dir / "depth_ir.png", size, of) if (gt_dir / "depth_ir.png").exists() else None
+        depth_ir = read_depth_png(gt_dir / "depth_ir.png", size_ir, of_ir) if (gt_dir / "depth_ir.png").exists() else None
         gt = GroundTruth(disp, depth, disp_ir, depth_ir, _optional_mask(gt_dir / "occlusion.png", size),
-                         _optional_mask(gt_dir / "occlusion_ir.png", size))
+                         _optional_mask(gt_dir / "occlusion_ir.png", size_ir))
     return Capture(rgb, ir, reference, rig, ir_off, gt, name=folder.name)
 
 

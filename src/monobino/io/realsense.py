@@ -1,8 +1,8 @@
 """Capture folders from an Intel RealSense D4xx: its RGB camera, one IR camera, its projector on and off.
 
 A D4xx has this design's parts: an RGB camera, IR cameras without an IR-cut filter and a speckle
-projector (the emitter). ``monobino capture realsense`` takes the RGB and one IR stream at the
-same size, grabs each frame twice (emitter on → ``ir.png``, off → ``ir_off.png``) and writes the
+projector (the emitter). ``monobino capture realsense`` takes the RGB and one IR stream, each at
+its own size (a D415: colour 1920×1080, IR 1280×720), grabs each frame twice (emitter on → ``ir.png``, off → ``ir_off.png``) and writes the
 cameras' intrinsics and their extrinsics from the device's factory calibration into ``rig.yaml``.
 The emitter's pose and a reference image are not in the SDK: they come from ``monobino calibrate``
 on walls seen by the device (``--calibration``). Without one, the frames are written with
@@ -61,9 +61,6 @@ def device_cameras(source: FrameSource) -> tuple[PinholeCamera, PinholeCamera, n
     """The RGB camera, the IR camera and (4, 4) ``T_ir_from_rgb`` of the device."""
     c, i, e = source.intrinsics()
     rgb, ir = camera_from_intrinsics(c, "RGB"), camera_from_intrinsics(i, "IR")
-    if rgb.size != ir.size:
-        raise MonobinoError(f"realsense: RGB {rgb.width}x{rgb.height} and IR {ir.width}x{ir.height} differ; "
-                            "choose one size both streams offer (--width, --height)")
     T = np.eye(4)
     T[:3, :3] = np.asarray(e.rotation, float).reshape(3, 3).T  # librealsense: column-major
     T[:3, 3] = np.asarray(e.translation, float)
@@ -91,9 +88,9 @@ def capture(source: FrameSource, out: Path, frames: int = 1, calibration: Path |
     if calibration is not None:
         cal = load_rig(Path(calibration) / "rig.yaml")
         reference = read_image(Path(calibration) / "reference.png", grey=True)
-        if cal.image_size != rgb_cam.size:
-            raise MonobinoError(f"{Path(calibration) / 'rig.yaml'}: {cal.image_size[0]}x{cal.image_size[1]}, the "
-                                f"streams are {rgb_cam.width}x{rgb_cam.height}")
+        if cal.ir.size != ir_cam.size:
+            raise MonobinoError(f"{Path(calibration) / 'rig.yaml'}: its IR camera is {cal.ir.width}x{cal.ir.height}, "
+                                f"the IR stream {ir_cam.width}x{ir_cam.height} (the reference image is the IR's)")
         rig = replace(cal, rgb=rgb_cam, ir=ir_cam, T_ir_from_rgb=T)
     out = Path(out)
     written = []
@@ -105,10 +102,10 @@ def capture(source: FrameSource, out: Path, frames: int = 1, calibration: Path |
                     source.grab(emitter)
                 shots[emitter] = source.grab(emitter)
             (rgb, ir_on), (_, ir_off) = shots[True], shots[False]
-            for name, img in (("rgb", rgb), ("ir", ir_on), ("ir_off", ir_off)):
-                if img.shape[:2] != (rgb_cam.height, rgb_cam.width):
+            for name, img, cam in (("rgb", rgb, rgb_cam), ("ir", ir_on, ir_cam), ("ir_off", ir_off, ir_cam)):
+                if img.shape[:2] != (cam.height, cam.width):
                     raise MonobinoError(f"realsense: a {name} frame is {img.shape[1]}x{img.shape[0]}, the stream "
-                                        f"is {rgb_cam.width}x{rgb_cam.height}")
+                                        f"is {cam.width}x{cam.height}")
             folder = out / f"frame_{k:04d}"
             with atomic_output_dir(folder, "capture") as stage:
                 write_image(stage / "rgb.png", rgb.astype(np.float32) / 255)
@@ -118,8 +115,8 @@ def capture(source: FrameSource, out: Path, frames: int = 1, calibration: Path |
                     save_rig(rig, stage / "rig.yaml")
                     write_image(stage / "reference.png", reference)
                 else:
-                    cams = {"image_size": [rgb_cam.width, rgb_cam.height], "rgb": camera_to_dict(rgb_cam),
-                            "ir": camera_to_dict(ir_cam), "T_ir_from_rgb": T.tolist()}
+                    cams = {"rgb": camera_to_dict(rgb_cam, with_size=True), "ir": camera_to_dict(ir_cam, with_size=True),
+                            "T_ir_from_rgb": T.tolist()}
                     atomic_write_text(stage / "device.yaml", yaml.safe_dump(cams, sort_keys=False, default_flow_style=None))
             written.append(folder)
     finally:
@@ -128,9 +125,10 @@ def capture(source: FrameSource, out: Path, frames: int = 1, calibration: Path |
 
 
 class RealSenseSource:
-    """A D4xx through pyrealsense2: the RGB stream and infrared stream ``ir_index`` at one size."""
+    """A D4xx through pyrealsense2: the RGB stream and infrared stream ``ir_index``, each at its own size."""
 
-    def __init__(self, width: int = 640, height: int = 480, fps: int = 30, ir_index: int = 2):
+    def __init__(self, width: int = 1920, height: int = 1080, fps: int = 30, ir_index: int = 2,
+                 ir_width: int = 1280, ir_height: int = 720):
         try:
             import pyrealsense2 as rs
         except ImportError:
@@ -141,12 +139,12 @@ class RealSenseSource:
         self.pipe = rs.pipeline()
         cfg = rs.config()
         cfg.enable_stream(rs.stream.color, width, height, rs.format.rgb8, fps)
-        cfg.enable_stream(rs.stream.infrared, ir_index, width, height, rs.format.y8, fps)
+        cfg.enable_stream(rs.stream.infrared, ir_index, ir_width, ir_height, rs.format.y8, fps)
         try:
             self.profile = self.pipe.start(cfg)
         except RuntimeError as e:
-            raise MonobinoError(f"realsense: the device cannot stream RGB and IR {ir_index} at {width}x{height} "
-                                f"{fps} fps ({e})") from None
+            raise MonobinoError(f"realsense: the device cannot stream RGB at {width}x{height} and IR {ir_index} at "
+                                f"{ir_width}x{ir_height}, {fps} fps ({e})") from None
         self.ir_index = ir_index
         self.sensor = self.profile.get_device().first_depth_sensor()
         self.emitter = None

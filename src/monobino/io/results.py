@@ -6,27 +6,36 @@ from collections.abc import Iterable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from monobino.atomic import atomic_output_dir
 from monobino.evaluation.metrics import disparity_metrics
+from monobino.io.camera_info import write_camera_files
 from monobino.io.capture import Capture
 from monobino.io.images import write_depth_png, write_image, write_pfm
 from monobino.io.pointcloud import depth_to_points, write_ply
 from monobino.io.preview import colorize, error_map
 from monobino.io.report import colour_bar_uri, write_run_report
-from monobino.rig import save_rig
+from monobino.rig import rig_summary, save_rig
 from monobino.threads import available_cpus
 
 
 def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m: np.ndarray,
                  msl_depth_m: np.ndarray, method: str, projector: str = "on",
                  timings: dict[str, float] | None = None, msl_confidence: np.ndarray | None = None,
-                 outputs: str = "all", inputs: Iterable[Path] = ()) -> None:
+                 outputs: str = "all", inputs: Iterable[Path] = (), undistort: bool = False,
+                 extra_facts: list[tuple[str, str]] | None = None) -> None:
     """Write a method's result into ``out_dir`` as one atomic replacement of the folder.
 
     ``out_dir`` is refused (:func:`monobino.atomic.check_output`) when it is a file, one of
     ``inputs`` (the capture folder, a model file) or a folder that holds one, or a folder of other files.
+
+    Beside the maps: ``intrinsics.json`` (Open3D) and ``camera_info.yaml`` (ROS) of the grid the maps
+    are on. ``undistort``: the maps, the RGB image in the report and the cloud are resampled onto the
+    RGB camera's undistorted pinhole grid (same K, nearest for maps, so no depth is blended), and
+    those files describe it with zero distortion, so K alone back-projects ``depth.png`` exactly.
+    ``extra_facts``: more (name, value) rows for the report.
 
     ``outputs="depth"`` writes only the measurements (``disparity.pfm``, ``depth.png``,
     ``msl_depth.png``, ``msl_confidence.png``, ``rig.yaml``): what a loop over many frames keeps.
@@ -41,7 +50,17 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
     """
     if outputs not in ("all", "depth"):
         raise ValueError(f"outputs: 'all' or 'depth', got {outputs!r}")
+    camera, rgb = capture.rig.rgb, capture.rgb
     gt = capture.gt.disparity if capture.gt is not None else None
+    if undistort:
+        camera, maps = camera.undistorted()
+        if maps is not None:
+            def nearest(m):
+                return None if m is None else cv2.remap(m.astype(np.float32), *maps, cv2.INTER_NEAREST,
+                                                        borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+            disparity, depth_m, msl_depth_m, msl_confidence, gt = (nearest(m) for m in (
+                disparity, depth_m, msl_depth_m, msl_confidence, gt))
+            rgb = cv2.remap(rgb, *maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     finite = disparity[np.isfinite(disparity)]
     lo, hi = (np.percentile(finite, [1, 99]) if finite.size else (0.0, 1.0))
     if gt is not None and np.isfinite(gt).any():
@@ -54,6 +73,7 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
         if msl_confidence is not None:
             jobs.append(pool.submit(write_image, stage / "msl_confidence.png", msl_confidence))
         save_rig(capture.rig, stage / "rig.yaml")
+        write_camera_files(stage, camera)
         (stage / "method.txt").write_text(method + "\n")
         if outputs == "depth":
             for job in jobs:
@@ -65,9 +85,9 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
         previews = {"disparity": colorize(disparity, lo, hi), "depth": colorize(depth_m, zlo, zhi),
                     "msl_depth": colorize(msl_depth_m, zlo, zhi)}
         jobs += [pool.submit(write_image, stage / f"{name}_preview.png", img) for name, img in previews.items()]
-        points, valid = depth_to_points(depth_m, capture.rig.rgb)
-        jobs.append(pool.submit(write_ply, stage / "cloud.ply", points, capture.rgb[valid]))
-        panels = [("RGB (left, reference view)", capture.rgb, None),
+        points, valid = depth_to_points(depth_m, camera)
+        jobs.append(pool.submit(write_ply, stage / "cloud.ply", points, rgb[valid]))
+        panels = [("RGB (left, reference view)", rgb, None),
                   (f"IR, projector {'on' if projector == 'on' else 'off'}", capture.ir if projector == "on" else capture.ir_off, None)]
         if capture.ir_off is not None and projector == "on":
             panels.append(("IR, projector off", capture.ir_off, None))
@@ -81,11 +101,10 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
             jobs.append(pool.submit(write_image, stage / "error.png", err))
             panels.append(("error: green 0 → red ≥ 4 px, magenta = no prediction", err, None))
             metrics = disparity_metrics(disparity, gt).as_dict()
-        w, h = capture.rig.image_size
-        facts = [("method", method), ("projector", projector),
-                 ("rig", f"{w}x{h}, stereo baseline {1000 * capture.rig.stereo_baseline_m:.2f} mm, projector baseline "
-                         f"{1000 * capture.rig.msl_baseline_m:.2f} mm, Z_ref {capture.rig.reference_distance_m} m"),
-                 ("pixels with depth", f"{100 * np.isfinite(depth_m).mean():.1f}%")]
+        facts = [("method", method), ("projector", projector), ("rig", rig_summary(capture.rig)),
+                 ("pixels with depth", f"{100 * np.isfinite(depth_m).mean():.1f}%")] + (extra_facts or [])
+        if undistort:
+            facts.append(("pixel grid", "undistorted (the RGB camera's K, no distortion)"))
         facts += [(f"time: {k}", f"{v:.3f} s") for k, v in (timings or {}).items()]
         write_run_report(stage / "report.html", f"monobino run: {capture.name or 'capture'}", panels, facts, metrics)
         for job in jobs:

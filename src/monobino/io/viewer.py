@@ -10,8 +10,38 @@ from pathlib import Path
 import numpy as np
 
 from monobino.errors import MonobinoError
-from monobino.io.pointcloud import read_ply
+from monobino.io.camera_info import read_camera_info
+from monobino.io.images import read_depth_png
+from monobino.io.pointcloud import depth_to_points, read_ply
+from monobino.io.preview import colorize
 from monobino.rig import load_rig
+
+
+def result_cloud(result: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The coloured points of a ``monobino run`` folder: its ``cloud.ply``, or (a ``--outputs depth``
+    result) ``depth.png`` back-projected through the camera of its grid (``camera_info.yaml``, else
+    the RGB camera of ``rig.yaml``), coloured by depth.
+
+    Returns:
+        (N, 3) float32 metres in the RGB camera frame, (N, 3) uint8 colours.
+
+    Raises:
+        MonobinoError: the folder holds neither a cloud nor a depth map with its camera.
+    """
+    if (result / "cloud.ply").is_file():
+        points, colors = read_ply(result / "cloud.ply")
+        return points, np.full(points.shape, 200, np.uint8) if colors is None else colors
+    if not (result / "depth.png").is_file() or not ((result / "camera_info.yaml").is_file()
+                                                     or (result / "rig.yaml").is_file()):
+        raise MonobinoError(f"{result}: no cloud.ply, nor depth.png with rig.yaml (a folder written by monobino run)")
+    camera = (read_camera_info(result / "camera_info.yaml") if (result / "camera_info.yaml").is_file()
+              else load_rig(result / "rig.yaml").rgb)
+    depth = read_depth_png(result / "depth.png", camera.size, "its camera's image size")
+    points, _ = depth_to_points(depth, camera)
+    z = points[:, 2]
+    lo, hi = (np.percentile(z, [2, 98]) if len(z) else (0.0, 1.0))
+    colors = np.rint(colorize(z[:, None], lo, max(hi, lo + 1e-6))[:, 0] * 255).astype(np.uint8)
+    return points, colors
 
 
 def view_result(result: Path, host: str = "127.0.0.1", port: int = 8080, seconds: float | None = None,
@@ -29,11 +59,7 @@ def view_result(result: Path, host: str = "127.0.0.1", port: int = 8080, seconds
     except ImportError:
         raise MonobinoError("view: the 3-D viewer is an optional extra: pip install 'monobino[view]' (viser)") from None
     result = Path(result)
-    if not (result / "cloud.ply").is_file():
-        raise MonobinoError(f"{result}: no cloud.ply (a folder written by monobino run)")
-    points, colors = read_ply(result / "cloud.ply")
-    if colors is None:
-        colors = np.full(points.shape, 200, np.uint8)
+    points, colors = result_cloud(result)
     if len(points) > max_points:  # keep the browser responsive: an even subsample
         keep = np.linspace(0, len(points) - 1, max_points).astype(int)
         points, colors = points[keep], colors[keep]

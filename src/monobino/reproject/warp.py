@@ -42,7 +42,8 @@ def _fill_cracks(depth, rel_tol):
 
 
 def forward_warp_depth(points: np.ndarray, camera: PinholeCamera, K: np.ndarray | None = None,
-                       R: np.ndarray | None = None, fill_cracks: bool = True, rel_tol: float = 0.02) -> np.ndarray:
+                       R: np.ndarray | None = None, fill_cracks: bool = True, rel_tol: float = 0.02,
+                       size: tuple[int, int] | None = None) -> np.ndarray:
     """Splat 3-D points into a camera's image with a z-buffer.
 
     Each point lands on its nearest pixel; where several land on one pixel the nearest (smallest
@@ -56,6 +57,7 @@ def forward_warp_depth(points: np.ndarray, camera: PinholeCamera, K: np.ndarray 
         R: (3, 3) rotation from ``camera``'s frame into the rectified frame, with ``K``.
         fill_cracks: close one-pixel cracks.
         rel_tol: relative depth agreement for crack filling.
+        size: (width, height) of the rectified target with ``K`` (default: ``camera``'s).
 
     Returns:
         (H, W) float32 z-depth in the target frame, metres, NaN = hole.
@@ -74,7 +76,8 @@ def forward_warp_depth(points: np.ndarray, camera: PinholeCamera, K: np.ndarray 
         u, v = uv[:, 0, 0], uv[:, 0, 1]
     else:
         u, v, _ = camera.project(pts)
-    out = _zbuffer(u.astype(np.float64), v.astype(np.float64), z.astype(np.float32), camera.height, camera.width)
+    w, h = camera.size if size is None else size
+    out = _zbuffer(u.astype(np.float64), v.astype(np.float64), z.astype(np.float32), h, w)
     out[~np.isfinite(out)] = np.nan
     if fill_cracks:
         out = _fill_cracks(out, np.float32(rel_tol))
@@ -82,13 +85,14 @@ def forward_warp_depth(points: np.ndarray, camera: PinholeCamera, K: np.ndarray 
 
 
 def ir_depth_to_rgb(depth_ir_m: np.ndarray, rig: Rig, K_rect: np.ndarray | None = None,
-                    R_rect_from_rgb: np.ndarray | None = None) -> np.ndarray:
+                    R_rect_from_rgb: np.ndarray | None = None, size: tuple[int, int] | None = None) -> np.ndarray:
     """Move an IR-frame depth map into the RGB camera (``Z_m`` → ``Z'_m``).
 
     Args:
-        depth_ir_m: (H, W) float32 z-depth, metres, on the undistorted IR pixel grid; NaN = none.
+        depth_ir_m: (H_ir, W_ir) float32 z-depth, metres, on the undistorted IR pixel grid; NaN = none.
         rig: the device.
         K_rect, R_rect_from_rgb: splat into the rectified left view instead of the original RGB image.
+        size: (width, height) of that rectified view (default: the RGB image's).
 
     Returns:
         (H, W) float32 z-depth, metres, RGB frame (or rectified left frame), NaN = none.
@@ -98,7 +102,7 @@ def ir_depth_to_rgb(depth_ir_m: np.ndarray, rig: Rig, K_rect: np.ndarray | None 
     z = depth_ir_m.reshape(-1)
     ok = np.isfinite(z) & (z > 0)
     pts_rgb = transform_points(rig.T_rgb_from_ir, rays[ok] * z[ok, None])
-    return forward_warp_depth(pts_rgb, rig.rgb, K=K_rect, R=R_rect_from_rgb)
+    return forward_warp_depth(pts_rgb, rig.rgb, K=K_rect, R=R_rect_from_rgb, size=size)
 
 
 def sample_ir_at_rgb(values_ir: np.ndarray, depth_rgb_m: np.ndarray, rig: Rig) -> np.ndarray:
@@ -106,7 +110,7 @@ def sample_ir_at_rgb(values_ir: np.ndarray, depth_rgb_m: np.ndarray, rig: Rig) -
     3-D point lands in the IR image: the companion of :func:`ir_depth_to_rgb` for other values.
 
     Args:
-        values_ir: (H, W) float32 on the undistorted IR pixel grid.
+        values_ir: (H_ir, W_ir) float32 on the undistorted IR pixel grid.
         depth_rgb_m: (H, W) float32 z-depth in the original RGB frame, metres, NaN = none.
         rig: the device.
 

@@ -62,6 +62,20 @@ class PinholeCamera:
             cy=(self.cy + 0.5) * s - 0.5,
         )
 
+    def undistorted(self) -> tuple[PinholeCamera, tuple[np.ndarray, np.ndarray] | None]:
+        """The same camera without distortion (same K and size) and the maps that resample this
+        camera's image onto its grid (``cv2.remap(img, *maps, ...)``; None when there is no distortion).
+
+        Returns:
+            the pinhole camera, and (H, W) float32 x and y maps: for each undistorted pixel, where it
+            lies in this camera's (distorted) image.
+        """
+        pinhole = replace(self, dist=(0.0, 0.0, 0.0, 0.0, 0.0))
+        if not self.has_distortion:
+            return pinhole, None
+        maps = cv2.initUndistortRectifyMap(self.K, self.D, None, self.K, self.size, cv2.CV_32FC1)
+        return pinhole, maps
+
     def pixel_rays(self) -> np.ndarray:
         """Rays through every pixel centre, ignoring distortion.
 

@@ -18,6 +18,11 @@ class Rectification:
     ``R_rect_from_rgb`` / ``R_rect_from_ir`` rotate camera-frame points into the rectified left /
     right frames. When ``identity`` is true the rig is already rectified and no image is resampled.
 
+    The rectified grid (``size``, both views) keeps the RGB camera's focal length and is large
+    enough to hold every pixel of the original RGB image, so that no RGB pixel is cropped;
+    ``ir_valid`` marks where the rectified right view holds IR pixels (the rest is outside the IR
+    image: no match can be made there).
+
     Convention: the RGB camera is always the left, reference view and disparity ``d = x_left -
     x_right >= 0``. When the IR camera sits to the *left* of the RGB camera (``mirrored``), both
     rectified images are flipped left–right, which puts the IR camera on the right again; every map
@@ -37,6 +42,49 @@ class Rectification:
     rgb_maps: tuple[np.ndarray, np.ndarray] | None
     ir_maps: tuple[np.ndarray, np.ndarray] | None
     back_maps: tuple[np.ndarray, np.ndarray] | None
+    ir_valid: np.ndarray | None = None
+    """(H_r, W_r) bool: rectified right-view pixels inside the IR image; None = all of them."""
+
+    def drop_unseen(self, disparity: np.ndarray) -> np.ndarray:
+        """``disparity`` (H_r, W_r) float32, rectified left view, pixels, with NaN wherever its match
+        ``u - d`` falls outside the IR image: no match there, whatever a matcher or a fill made."""
+        if self.ir_valid is None:
+            return disparity
+        h, w = disparity.shape
+        ok = np.isfinite(disparity)
+        v, u = np.nonzero(ok)
+        ur = np.rint(u - disparity[ok]).astype(np.int64)
+        seen = (ur >= 0) & (ur < w)
+        seen[seen] = self.ir_valid[v[seen], ur[seen]]
+        out = disparity.copy()
+        out[v[~seen], u[~seen]] = np.nan
+        return out
+
+    def ir_coverage(self, num_disparities: int) -> np.ndarray:
+        """(H, W) bool on the original RGB grid: pixels the IR camera can see at some disparity in
+        ``[0, num_disparities)`` (every pixel where the IR image covers the whole search)."""
+        w, h = self.rgb_size
+        if self.ir_valid is None:
+            return np.ones((h, w), bool)
+        # A left pixel u is seen when any right pixel in [u - n + 1, u] is an IR pixel.
+        c = np.concatenate([np.zeros((self.ir_valid.shape[0], 1), np.int32),
+                            np.cumsum(self.ir_valid, axis=1, dtype=np.int32)], axis=1)
+        u = np.arange(self.ir_valid.shape[1])
+        lo = np.clip(u - num_disparities + 1, 0, None)
+        seen = (c[:, u + 1] - c[:, lo]) > 0
+        bu = np.rint(self.back_maps[0]).astype(np.int64)
+        bv = np.rint(self.back_maps[1]).astype(np.int64)
+        inside = (bu >= 0) & (bu < seen.shape[1]) & (bv >= 0) & (bv < seen.shape[0])
+        out = np.zeros((h, w), bool)
+        out[inside] = seen[bv[inside], bu[inside]]
+        return out
+
+    @property
+    def rgb_size(self) -> tuple[int, int]:
+        """(width, height) of the original RGB image."""
+        if self.back_maps is None:
+            return self.size
+        return self.back_maps[0].shape[1], self.back_maps[0].shape[0]
 
     @property
     def K(self) -> np.ndarray:
@@ -49,13 +97,13 @@ class Rectification:
         """RGB image, original pixels → rectified left image (bilinear)."""
         if self.identity:
             return img
-        return cv2.remap(img, *self.rgb_maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        return cv2.remap(img, *self.rgb_maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
     def rectify_ir(self, img: np.ndarray) -> np.ndarray:
         """IR image, original pixels → rectified right image (bilinear)."""
         if self.identity:
             return img
-        return cv2.remap(img, *self.ir_maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        return cv2.remap(img, *self.ir_maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
     def rectify_rgb_map(self, rgb_map: np.ndarray) -> np.ndarray:
         """A map in the original RGB grid (e.g. ground-truth disparity) → the rectified left grid
@@ -104,7 +152,8 @@ _CACHE: dict[bytes, Rectification] = {}
 
 
 def _fingerprint(rig: Rig) -> bytes:
-    parts = [np.asarray(rig.image_size, np.float64), rig.rgb.K, rig.rgb.D, rig.ir.K, rig.ir.D, rig.T_ir_from_rgb]
+    parts = [np.asarray(rig.rgb.size + rig.ir.size, np.float64), rig.rgb.K, rig.rgb.D, rig.ir.K, rig.ir.D,
+             rig.T_ir_from_rgb]
     return b"".join(np.ascontiguousarray(p, np.float64).tobytes() for p in parts)
 
 
@@ -112,8 +161,31 @@ def _mirror(maps: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray
     return np.ascontiguousarray(maps[0][:, ::-1]), np.ascontiguousarray(maps[1][:, ::-1])
 
 
+MAX_CANVAS_SCALE = 2.0
+"""The rectified grid is at most this many times the RGB image's width and height (a wild lens model
+cannot make it huge)."""
+
+
+def _full_canvas(rig: Rig, R1: np.ndarray) -> tuple[float, float, float, int, int]:
+    """Focal length, principal point and size of a rectified grid that keeps the RGB camera's focal
+    length and holds every pixel of the RGB image rotated by ``R1`` (its border's bounding box)."""
+    w, h = rig.rgb.size
+    f = float(rig.rgb.fx)
+    edge = np.concatenate([np.stack([np.arange(w), np.zeros(w)], -1), np.stack([np.arange(w), np.full(w, h - 1)], -1),
+                           np.stack([np.zeros(h), np.arange(h)], -1), np.stack([np.full(h, w - 1), np.arange(h)], -1)])
+    P = np.array([[f, 0, 0], [0, f, 0], [0, 0, 1.0]])
+    xy = cv2.undistortPoints(edge.astype(np.float64)[:, None, :], rig.rgb.K, rig.rgb.D, R=R1, P=P).reshape(-1, 2)
+    lo, hi = np.floor(xy.min(0)), np.ceil(xy.max(0))
+    size = np.minimum(hi - lo + 1, MAX_CANVAS_SCALE * np.array([w, h]))
+    # An over-wide canvas (a wild lens) is trimmed symmetrically about the RGB image's centre.
+    centre = (lo + hi) / 2
+    lo = np.floor(centre - (size - 1) / 2)
+    return f, float(-lo[0]), float(-lo[1]), int(size[0]), int(size[1])
+
+
 def rectification(rig: Rig) -> Rectification:
-    """Rectification of ``rig``'s RGB–IR pair (OpenCV ``stereoRectify``, zero-disparity principal points).
+    """Rectification of ``rig``'s RGB–IR pair (OpenCV ``stereoRectify``'s rotations, zero-disparity
+    principal points, a grid that keeps the whole RGB image at its own focal length).
 
     For a rig that is already rectified (:attr:`Rig.is_rectified`) the result keeps the rig's own
     focal length and baseline exactly, and is the identity when the IR camera is on the right. A
@@ -129,8 +201,9 @@ def rectification(rig: Rig) -> Rectification:
 
 
 def _rectification(rig: Rig) -> Rectification:
-    w, h = rig.image_size
+    w, h = rig.rgb.size
     u, v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    ir_valid = None
     if rig.is_rectified:
         mirrored = bool(rig.T_ir_from_rgb[0, 3] > 0)
         f, cx, cy, baseline = rig.rgb.fx, rig.rgb.cx, rig.rgb.cy, rig.stereo_baseline_m
@@ -138,6 +211,7 @@ def _rectification(rig: Rig) -> Rectification:
         if not mirrored:
             return Rectification(True, False, (w, h), f, cx, cy, baseline, R1, R2, None, None, None)
         rgb_maps = ir_maps = back = (u, v)
+        size = (w, h)
     else:
         T = rig.T_ir_from_rgb
         R1, R2, P1, P2, _, _, _ = cv2.stereoRectify(
@@ -145,14 +219,20 @@ def _rectification(rig: Rig) -> Rectification:
             flags=cv2.CALIB_ZERO_DISPARITY, alpha=0,
         )
         mirrored = bool(P2[0, 3] > 0)
-        f, cx, cy, baseline = float(P1[0, 0]), float(P1[0, 2]), float(P1[1, 2]), float(abs(P2[0, 3] / P2[0, 0]))
-        rgb_maps = cv2.initUndistortRectifyMap(rig.rgb.K, rig.rgb.D, R1, P1, (w, h), cv2.CV_32FC1)
-        ir_maps = cv2.initUndistortRectifyMap(rig.ir.K, rig.ir.D, R2, P2, (w, h), cv2.CV_32FC1)
+        baseline = float(abs(P2[0, 3] / P2[0, 0]))
+        f, cx, cy, wr, hr = _full_canvas(rig, R1)
+        size = (wr, hr)
+        K_rect = np.array([[f, 0, cx], [0, f, cy], [0, 0, 1.0]])
+        rgb_maps = cv2.initUndistortRectifyMap(rig.rgb.K, rig.rgb.D, R1, K_rect, size, cv2.CV_32FC1)
+        ir_maps = cv2.initUndistortRectifyMap(rig.ir.K, rig.ir.D, R2, K_rect, size, cv2.CV_32FC1)
+        wi, hi = rig.ir.size
+        ir_valid = (ir_maps[0] >= -0.5) & (ir_maps[0] <= wi - 0.5) & (ir_maps[1] >= -0.5) & (ir_maps[1] <= hi - 0.5)
         pts = np.stack([u.ravel(), v.ravel()], axis=-1).astype(np.float64)[:, None, :]
-        rect = cv2.undistortPoints(pts, rig.rgb.K, rig.rgb.D, R=R1, P=P1).reshape(h, w, 2)
+        rect = cv2.undistortPoints(pts, rig.rgb.K, rig.rgb.D, R=R1, P=K_rect).reshape(h, w, 2)
         back = (rect[..., 0].astype(np.float32), rect[..., 1].astype(np.float32))
     if mirrored:
         rgb_maps, ir_maps = _mirror(rgb_maps), _mirror(ir_maps)
-        back = (np.float32(w - 1) - back[0], back[1])
-        cx = w - 1 - cx
-    return Rectification(False, mirrored, (w, h), f, cx, cy, baseline, R1, R2, rgb_maps, ir_maps, back)
+        ir_valid = None if ir_valid is None else np.ascontiguousarray(ir_valid[:, ::-1])
+        back = (np.float32(size[0] - 1) - back[0], back[1])
+        cx = size[0] - 1 - cx
+    return Rectification(False, mirrored, size, f, cx, cy, baseline, R1, R2, rgb_maps, ir_maps, back, ir_valid)

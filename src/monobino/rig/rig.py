@@ -91,7 +91,7 @@ class Rig:
 
     @property
     def image_size(self) -> tuple[int, int]:
-        """(width, height) of both cameras."""
+        """(width, height) of the RGB camera: the grid of every output (the IR camera's is ``ir.size``)."""
         return self.rgb.size
 
     @property
@@ -124,7 +124,7 @@ class Rig:
         """True if the pair needs no resampling: same intrinsics, no distortion, a pure x offset (the
         IR camera on either side; see :class:`~monobino.rig.rectify.Rectification` for the left case)."""
         T = self.T_ir_from_rgb
-        same_k = np.allclose(self.rgb.K, self.ir.K, atol=1e-6)
+        same_k = np.allclose(self.rgb.K, self.ir.K, atol=1e-6) and self.rgb.size == self.ir.size
         return bool(
             same_k
             and not self.rgb.has_distortion

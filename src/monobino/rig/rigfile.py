@@ -18,8 +18,9 @@ from monobino.rig.rig import Projector, Rig
 TEMPLATE = """\
 # monobino rig file. Lengths in metres, pixels for intrinsics.
 # Left = RGB = reference view; the IR camera (no IR filter) is the right view.
-image_size: [1280, 960]            # width, height of both cameras
-# Intrinsics: focal lengths and principal point in pixels; dist = OpenCV k1 k2 p1 p2 k3.
+image_size: [1280, 960]            # width, height of both cameras (or an image_size in each camera below)
+# Intrinsics: focal lengths and principal point in pixels; dist = OpenCV k1 k2 p1 p2 k3. A camera
+# streaming at its own size says so: rgb: {image_size: [1920, 1080], fx: ..., ...}.
 rgb: {fx: 1066.7, fy: 1066.7, cx: 639.5, cy: 479.5, dist: [0, 0, 0, 0, 0]}
 ir:  {fx: 1066.7, fy: 1066.7, cx: 639.5, cy: 479.5, dist: [0, 0, 0, 0, 0]}
 # Maps RGB-frame points into the IR frame: here the IR camera sits 94.14 mm right of the RGB camera.
@@ -56,7 +57,7 @@ MAX_TANGENTIAL = 0.1
 
 
 class _RigLoader(yaml.SafeLoader):
-    """YAML's safe loader without aliases: a rig file never needs one, and a few bytes of nested
+    """YAML's safe loader without aliases: a rig (or camera) file never needs one, and a few bytes of nested
     aliases can expand to billions of nodes."""
 
     def compose_node(self, parent, index):
@@ -108,9 +109,23 @@ def _number(value: Any, where: str, positive: bool = False) -> float:
     return v
 
 
-def _camera(d: Any, size: tuple[int, int], source: str, name: str) -> PinholeCamera:
+def _size(value: Any, where: str) -> tuple[int, int]:
+    if (
+        not isinstance(value, (list, tuple))
+        or len(value) != 2
+        or not all(isinstance(s, int) and not isinstance(s, bool) and 16 <= s <= MAX_IMAGE_SIDE for s in value)
+    ):
+        raise MonobinoError(f"{where}: expected [width, height], integers from 16 to {MAX_IMAGE_SIDE}, got {value!r}")
+    return int(value[0]), int(value[1])
+
+
+def _camera(d: Any, size: tuple[int, int] | None, source: str, name: str) -> PinholeCamera:
     if not isinstance(d, dict):
         raise MonobinoError(f"{_where(source, name)}: expected a mapping with fx, fy, cx, cy, dist")
+    if "image_size" in d:
+        size = _size(d["image_size"], _where(source, name + ".image_size"))
+    if size is None:
+        raise MonobinoError(f"{_where(source, 'image_size')}: missing (for both cameras, or in {name})")
     vals = {}
     for key in ("fx", "fy", "cx", "cy"):
         if key not in d:
@@ -162,18 +177,10 @@ def rig_from_dict(d: Any, source: str = "rig") -> Rig:
     """
     if not isinstance(d, dict):
         raise MonobinoError(f"{source}: expected a YAML mapping at the top level")
-    for key in ("image_size", "rgb", "ir", "T_ir_from_rgb", "T_projector_from_ir", "reference_distance_m"):
+    for key in ("rgb", "ir", "T_ir_from_rgb", "T_projector_from_ir", "reference_distance_m"):
         if key not in d:
             raise MonobinoError(f"{_where(source, key)}: missing")
-    size = d["image_size"]
-    if (
-        not isinstance(size, (list, tuple))
-        or len(size) != 2
-        or not all(isinstance(s, int) and not isinstance(s, bool) and 16 <= s <= MAX_IMAGE_SIDE for s in size)
-    ):
-        raise MonobinoError(f"{_where(source, 'image_size')}: expected [width, height], integers from 16 to "
-                            f"{MAX_IMAGE_SIDE}, got {size!r}")
-    size = (int(size[0]), int(size[1]))
+    size = _size(d["image_size"], _where(source, "image_size")) if "image_size" in d else None
     rgb = _camera(d["rgb"], size, source, "rgb")
     ir = _camera(d["ir"], size, source, "ir")
     T_ir_from_rgb = _transform(d["T_ir_from_rgb"], _where(source, "T_ir_from_rgb"))
@@ -237,9 +244,11 @@ def rig_from_dict(d: Any, source: str = "rig") -> Rig:
     return rig
 
 
-def camera_to_dict(c: PinholeCamera) -> dict:
-    """A camera's entry of the rig file."""
-    return {"fx": float(c.fx), "fy": float(c.fy), "cx": float(c.cx), "cy": float(c.cy), "dist": [float(x) for x in c.dist]}
+def camera_to_dict(c: PinholeCamera, with_size: bool = False) -> dict:
+    """A camera's entry of the rig file (``with_size``: with its own ``image_size``)."""
+    size = {"image_size": [c.width, c.height]} if with_size else {}
+    return {**size, "fx": float(c.fx), "fy": float(c.fy), "cx": float(c.cx), "cy": float(c.cy),
+            "dist": [float(x) for x in c.dist]}
 
 
 def rig_to_dict(rig: Rig) -> dict:
@@ -247,10 +256,11 @@ def rig_to_dict(rig: Rig) -> dict:
     cam = camera_to_dict
     proj = asdict(rig.projector)
     proj["tiles"] = list(proj["tiles"])
+    one_size = rig.rgb.size == rig.ir.size
     return {
-        "image_size": [rig.rgb.width, rig.rgb.height],
-        "rgb": cam(rig.rgb),
-        "ir": cam(rig.ir),
+        **({"image_size": [rig.rgb.width, rig.rgb.height]} if one_size else {}),
+        "rgb": cam(rig.rgb, with_size=not one_size),
+        "ir": cam(rig.ir, with_size=not one_size),
         "T_ir_from_rgb": rig.T_ir_from_rgb.tolist(),
         "T_projector_from_ir": rig.T_projector_from_ir.tolist(),
         "reference_distance_m": float(rig.reference_distance_m),
@@ -259,23 +269,43 @@ def rig_to_dict(rig: Rig) -> dict:
     }
 
 
+def rig_summary(rig: Rig) -> str:
+    """One line about a rig: image sizes, baselines, Z_ref."""
+    (w, h), (wi, hi) = rig.rgb.size, rig.ir.size
+    sizes = f"{w}x{h}" if (w, h) == (wi, hi) else f"RGB {w}x{h}, IR {wi}x{hi}"
+    side = "left" if rig.msl_shift_sign > 0 else "right"
+    return (f"{sizes}, stereo baseline {1000 * rig.stereo_baseline_m:.2f} mm, projector baseline "
+            f"{1000 * rig.msl_baseline_m:.2f} mm ({side} of the IR camera), Z_ref {rig.reference_distance_m} m, "
+            f"{'rectified' if rig.is_rectified else 'needs rectification'}")
+
+
 def load_rig(path: str | Path) -> Rig:
     """Read and validate a rig file.
 
     Raises:
         MonobinoError: the file is missing, not YAML, or a field is missing or invalid.
     """
+    return rig_from_dict(load_yaml(path, "rig file"), source=str(path))
+
+
+def load_yaml(path: str | Path, what: str = "YAML file"):
+    """A small YAML file a user hands us, parsed safely: UTF-8, at most :data:`MAX_RIG_BYTES`, no
+    tags beyond YAML's own and no aliases.
+
+    Raises:
+        MonobinoError: the file is missing, too large, not UTF-8 or not such YAML.
+    """
     path = Path(path)
     try:
         if path.stat().st_size > MAX_RIG_BYTES:
-            raise MonobinoError(f"{path}: {path.stat().st_size} bytes, not a rig file (at most {MAX_RIG_BYTES})")
+            raise MonobinoError(f"{path}: {path.stat().st_size} bytes, not a {what} (at most {MAX_RIG_BYTES})")
         text = path.read_bytes().decode("utf-8")
     except FileNotFoundError:
-        raise MonobinoError(f"{path}: rig file not found") from None
+        raise MonobinoError(f"{path}: {what} not found") from None
     except UnicodeDecodeError as e:
-        raise MonobinoError(f"{path}: not UTF-8 text (byte {e.start}); a rig file is YAML text") from None
+        raise MonobinoError(f"{path}: not UTF-8 text (byte {e.start}); a {what} is YAML text") from None
     except OSError as e:
-        raise MonobinoError(f"{path}: cannot read rig file ({e.strerror})") from None
+        raise MonobinoError(f"{path}: cannot read {what} ({e.strerror})") from None
     try:
         data = yaml.load(text, Loader=_RigLoader)
     except yaml.YAMLError as e:
@@ -283,7 +313,7 @@ def load_rig(path: str | Path) -> Rig:
         at = f" at line {mark.line + 1}" if mark is not None else ""
         problem = getattr(e, "problem", None)
         raise MonobinoError(f"{path}: malformed YAML{at}" + (f" ({problem})" if problem else "")) from None
-    return rig_from_dict(data, source=str(path))
+    return data
 
 
 def save_rig(rig: Rig, path: str | Path) -> None:

@@ -97,8 +97,8 @@ def render_calibration_set(rig: Rig, out: str | Path, views: int = 12, walls: tu
             continue
         rgb = render_board(rig.rgb, T, board, 0.85, 0.08, 0.45)
         ir = render_board(rig.ir, T_ir, board, 0.6, 0.12, 0.3)  # no IR filter: the print seen in near IR
-        rgb = camera_noise(rgb, cfg, rng, rig)
-        ir = camera_noise(ir, cfg, rng, rig)
+        rgb = camera_noise(rgb, cfg, rng)
+        ir = camera_noise(ir, cfg, rng)
         write_image(out / "stereo" / f"rgb_{k:02d}.png", np.repeat(rgb[..., None], 3, -1))
         write_image(out / "stereo" / f"ir_{k:02d}.png", ir)
         k += 1
@@ -116,5 +116,5 @@ def render_calibration_set(rig: Rig, out: str | Path, views: int = 12, walls: tu
         T[:3, 3] = np.array([0, 0, z]) - T[:3, :3] @ (np.array([(c - 1) / 2, (r - 1) / 2, 0]) * (board.square_mm / 1000.0))
         folder = out / "walls" / f"wall_{w}"
         folder.mkdir(parents=True, exist_ok=True)
-        write_image(folder / "board.png", camera_noise(render_board(rig.ir, T, board, 0.6, 0.12, 0.55), cfg, rng, rig))
+        write_image(folder / "board.png", camera_noise(render_board(rig.ir, T, board, 0.6, 0.12, 0.55), cfg, rng))
         write_image(folder / "speckle.png", render_reference(wall_rig, cfg))

@@ -88,7 +88,7 @@ def render_reference(rig: Rig, cfg: SimConfig = SimConfig(), pattern: DotPattern
     img = cfg.reference_ambient + render_dots(scene, rig, pattern, depth_ir, defocus=(cfg.focus_distance_m, cfg.defocus_px_m),
                                                   slant=cfg.dot_slant)
     # A reference image is averaged over many frames when a device is calibrated: less noise.
-    return camera_noise(img, cfg, np.random.default_rng(cfg.pattern_seed), rig, noise_scale=0.25)
+    return camera_noise(img, cfg, np.random.default_rng(cfg.pattern_seed), noise_scale=0.25)
 
 
 def _disparity(z: np.ndarray, points_cam: np.ndarray, R_rect: np.ndarray, f: float, b: float) -> np.ndarray:
@@ -134,14 +134,15 @@ class SceneViews:
 def scene_views(scene: Scene, rig: Rig, cfg: SimConfig = SimConfig()) -> SceneViews:
     """Cast both cameras' rays into ``scene`` and shade the hits (no dots, no noise)."""
     h, w = rig.rgb.height, rig.rgb.width
+    hi, wi = rig.ir.height, rig.ir.width
     t_rgb, p_rgb, n_rgb, alb_rgb, _ = _cast(scene, rig, "rgb")
     t_ir, p_ir, n_ir, _, alb_ir = _cast(scene, rig, "ir")
     return SceneViews(
         t_rgb, p_rgb, t_ir, p_ir,
         depth_rgb=np.where(np.isfinite(t_rgb), t_rgb, np.nan).reshape(h, w),
-        depth_ir=np.where(np.isfinite(t_ir), t_ir, np.nan).reshape(h, w),
+        depth_ir=np.where(np.isfinite(t_ir), t_ir, np.nan).reshape(hi, wi),
         rgb_linear=(alb_rgb * _shade(scene, p_rgb, n_rgb)[:, None]).reshape(h, w, 3),
-        ambient_ir=(alb_ir * _shade(scene, p_ir, n_ir) * cfg.ir_ambient).reshape(h, w),
+        ambient_ir=(alb_ir * _shade(scene, p_ir, n_ir) * cfg.ir_ambient).reshape(hi, wi),
     )
 
 
@@ -167,11 +168,11 @@ def simulate_capture(rig: Rig, seed: int, cfg: SimConfig = SimConfig(), scene: S
     scene = random_scene(seed, cfg.scene) if scene is None else scene
     pattern = make_pattern(rig, cfg.pattern_seed)
     v = scene_views(scene, rig, cfg) if views is None else views
-    rgb = np.stack([camera_noise(np.ascontiguousarray(v.rgb_linear[..., c]), cfg, rng, rig) for c in range(3)], -1)
+    rgb = np.stack([camera_noise(np.ascontiguousarray(v.rgb_linear[..., c]), cfg, rng) for c in range(3)], -1)
     dots = render_dots(scene, rig, pattern, np.nan_to_num(v.depth_ir, nan=np.inf),
                        defocus=(cfg.focus_distance_m, cfg.defocus_px_m), slant=cfg.dot_slant)
-    ir_on = camera_noise(np.clip(v.ambient_ir + dots, 0, None) ** cfg.ir_gamma, cfg, rng, rig)
-    ir_off = camera_noise(v.ambient_ir ** cfg.ir_gamma, cfg, rng, rig)
+    ir_on = camera_noise(np.clip(v.ambient_ir + dots, 0, None) ** cfg.ir_gamma, cfg, rng)
+    ir_off = camera_noise(v.ambient_ir ** cfg.ir_gamma, cfg, rng)
     if reference is None:
         reference = render_reference(rig, cfg, pattern)
     told = rig if described_as is None else described_as
@@ -180,13 +181,14 @@ def simulate_capture(rig: Rig, seed: int, cfg: SimConfig = SimConfig(), scene: S
 
 def _ground_truth(v: SceneViews, rig: Rig) -> GroundTruth:
     h, w = rig.rgb.height, rig.rgb.width
+    hi, wi = rig.ir.height, rig.ir.width
     rect = rectification(rig)
     pts_ir_cam = transform_points(rig.T_ir_from_rgb, v.p_ir)
     return GroundTruth(
         disparity=_disparity(v.t_rgb, v.p_rgb, rect.R_rect_from_rgb, rect.focal_px, rect.baseline_m).reshape(h, w),
         depth_m=v.depth_rgb.astype(np.float32),
-        disparity_ir=_disparity(v.t_ir, pts_ir_cam, rect.R_rect_from_ir, rect.focal_px, rect.baseline_m).reshape(h, w),
+        disparity_ir=_disparity(v.t_ir, pts_ir_cam, rect.R_rect_from_ir, rect.focal_px, rect.baseline_m).reshape(hi, wi),
         depth_ir_m=v.depth_ir.astype(np.float32),
         occluded=_occluded(v.p_rgb, rig, "ir", np.nan_to_num(v.depth_ir, nan=np.inf)).reshape(h, w),
-        occluded_ir=_occluded(v.p_ir, rig, "rgb", np.nan_to_num(v.depth_rgb, nan=np.inf)).reshape(h, w),
+        occluded_ir=_occluded(v.p_ir, rig, "rgb", np.nan_to_num(v.depth_rgb, nan=np.inf)).reshape(hi, wi),
     )

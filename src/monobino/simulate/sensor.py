@@ -18,9 +18,10 @@ def resolution_scale(rig: Rig) -> float:
     return rig.ir.width / 1280.0
 
 
-def camera_noise(img: np.ndarray, cfg: SimConfig, rng: np.random.Generator, rig: Rig, noise_scale: float = 1.0) -> np.ndarray:
-    """Optical blur, shot and read noise, 8-bit quantisation → float32 in [0, 1]."""
-    s = cfg.blur_sigma_px * resolution_scale(rig)
+def camera_noise(img: np.ndarray, cfg: SimConfig, rng: np.random.Generator, noise_scale: float = 1.0) -> np.ndarray:
+    """Optical blur, shot and read noise, 8-bit quantisation → float32 in [0, 1] (the blur scales with
+    this image's own width: the RGB and IR cameras may differ)."""
+    s = cfg.blur_sigma_px * img.shape[1] / 1280.0
     if s > 0.05:
         img = cv2.GaussianBlur(img, (0, 0), s)
     var = cfg.shot_noise * np.clip(img, 0, None) + cfg.read_noise**2

@@ -62,9 +62,9 @@ def simulate_sequence(rig, seed: int, n_frames: int, cfg: SimConfig = SimConfig(
     left, right = [], []
     for _ in tqdm(range(n_frames), desc="frames", unit="frame", disable=not progress):
         hits = dot_hits(scene, rig, moved_pattern(base, rng, shift, np.deg2rad(2.0)))
-        left.append(camera_noise(grey * cfg.ir_ambient + splat_dots(rig, hits, depth_rgb, "rgb"), cfg, rng, rig))
+        left.append(camera_noise(grey * cfg.ir_ambient + splat_dots(rig, hits, depth_rgb, "rgb"), cfg, rng))
         dots = splat_dots(rig, hits, depth_ir, "ir")
-        right.append(camera_noise(np.clip(v.ambient_ir + dots, 0, None) ** cfg.ir_gamma, cfg, rng, rig))
+        right.append(camera_noise(np.clip(v.ambient_ir + dots, 0, None) ** cfg.ir_gamma, cfg, rng))
     return Sequence(np.stack(left), np.stack(right), capture)
 
 
@@ -94,13 +94,10 @@ def read_sequence(folder: str | Path, n_frames: int | None = None) -> Sequence:
         if n_frames > len(lefts):
             raise MonobinoError(f"--frames: {n_frames} asked, {folder / SEQUENCE_DIR} has {len(lefts)}")
         lefts = lefts[:n_frames]
-    w, h = capture.rig.image_size
     left, right = [], []
     for lp in lefts:
         rp = lp.with_name("right_" + lp.name[5:])
-        for p, out in ((lp, left), (rp, right)):
-            img = read_image(p, grey=True)
-            if img.shape != (h, w):
-                raise MonobinoError(f"{p}: size {img.shape[1]}x{img.shape[0]} differs from rig.yaml image_size {w}x{h}")
-            out.append(img)
+        for p, out, cam in ((lp, left, "RGB"), (rp, right, "IR")):
+            size = capture.rig.rgb.size if cam == "RGB" else capture.rig.ir.size
+            out.append(read_image(p, grey=True, size=size, size_of=f"the {cam} camera's image_size in rig.yaml"))
     return Sequence(np.stack(left), np.stack(right), capture)
