@@ -69,7 +69,8 @@ class SimulateArgs:
     seed: int = 0
     """Seed of the first scene; scene i uses seed + i."""
     preset: Preset = "half"
-    """Rig preset: half (640×480), full (the paper's 1280×960 prototype), d415 (a RealSense D415 as this device: RGB 1920×1080, IR 1280×720, a rotated pair) or d415-quarter (the same at a quarter size)."""
+    """Rig preset: half (640×480), full (the paper's 1280×960 prototype), d415 (a RealSense D415 as
+    this device: RGB 1920×1080, IR 1280×720, a rotated pair) or d415-quarter (the same at a quarter size)."""
     rig: Path | None = None
     """A rig file to simulate instead of a preset."""
     sim: Annotated[SimConfig, tyro.conf.arg(name="")] = field(default_factory=SimConfig)
@@ -228,7 +229,7 @@ def cmd_view(args: ViewArgs) -> None:
     view_result(args.result, args.host, args.port, args.seconds)
 
 
-def cmd_run(args: RunArgs) -> None:
+def cmd_run(args: RunArgs) -> int:
     import time
     from concurrent.futures import ThreadPoolExecutor
 
@@ -250,6 +251,7 @@ def cmd_run(args: RunArgs) -> None:
         output_folder(args.out, "run-folder", inputs, adopt=lambda p: (p / "index.html").is_file() and all(
             c.name == "index.html" or c.name.startswith(".") or output_kind(c) == "run" for c in p.iterdir()))
     done, finished, skipped = [], [], []
+    seen_share: dict[int, float] = {}  # per rectification (a device constant): the share the IR camera sees
 
     def skip(folder: Path, e: BaseException) -> None:
         skipped.append(folder.name)
@@ -269,7 +271,9 @@ def cmd_run(args: RunArgs) -> None:
                 res = run_pipeline(capture, method, args.pipeline, projector=args.projector)
                 seconds = time.perf_counter() - t0
                 rect = res.rectification
-                seen = 100 * rect.ir_coverage(rig_disparity_range(rect, args.pipeline.min_depth_m)).mean()
+                if id(rect) not in seen_share:
+                    seen_share[id(rect)] = 100 * rect.ir_coverage(rig_disparity_range(rect, args.pipeline.min_depth_m)).mean()
+                seen = seen_share[id(rect)]
             except Exception as e:  # one bad capture of many is reported and skipped, whatever it raised
                 if single:
                     raise
@@ -371,8 +375,9 @@ def cmd_simulate(args: SimulateArgs) -> None:
 
         told = load_rig(args.calibrated / "rig.yaml")
         reference = read_image(args.calibrated / "reference.png", grey=True)
-        if told.image_size != rig.image_size:
-            raise MonobinoError(f"{args.calibrated / 'rig.yaml'}: {told.image_size}, the simulated device is {rig.image_size}")
+        if (told.rgb.size, told.ir.size) != (rig.rgb.size, rig.ir.size):
+            raise MonobinoError(f"{args.calibrated / 'rig.yaml'}: cameras of {told.rgb.size} and {told.ir.size}, the "
+                                f"simulated device's are {rig.rgb.size} and {rig.ir.size}")
     from monobino.atomic import output_folder, output_kind
 
     # A folder of captures from an earlier version holds only capture folders.
@@ -465,10 +470,9 @@ def cmd_train(args: TrainArgs) -> None:
 
 
 def cmd_modify(args: ModifyArgs) -> None:
+    from monobino.atomic import output_folder
     from monobino.datasets import open_dataset
     from monobino.datasets.modified_copy import modify_dataset
-
-    from monobino.atomic import output_folder
 
     dataset = open_dataset(args.src)
     output_folder(args.dst, "modified-dataset", (dataset.root,), option="DST")
@@ -528,9 +532,8 @@ def cmd_capture(args: CaptureArgs) -> None:
 
     inputs = (args.calibration,) if args.calibration is not None else ()
     output_folder(args.out, "captures", inputs)
-    written = capture(RealSenseSource(args.width, args.height, args.fps, args.ir_index, args.ir_width, args.ir_height),
-                      args.out, args.frames,
-                      args.calibration)
+    source = RealSenseSource(args.width, args.height, args.fps, args.ir_index, args.ir_width, args.ir_height)
+    written = capture(source, args.out, args.frames, args.calibration)
     kind = "capture folders" if args.calibration else "frames for calibration (device.yaml: the cameras)"
     print(f"{len(written)} {kind} in {args.out}")
 
