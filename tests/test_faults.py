@@ -316,6 +316,23 @@ def test_rerun_replaces_an_earlier_result_and_an_unmarked_one_of_an_earlier_vers
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
+def test_outputs_of_an_earlier_version_are_recognised_and_replaced(tmp_path, tiny_capture, tiny_capture_dir):
+    from monobino.io.capture import write_capture
+
+    old = tmp_path / "capture"
+    shutil.copytree(tiny_capture_dir, old)
+    (old / MARKER).unlink()  # as an earlier version wrote it
+    assert output_kind(old) == "capture"
+    write_capture(tiny_capture, old)
+    assert output_kind(old) == "capture" and (old / MARKER).is_file()
+    # A folder with some of those names but not all is somebody else's.
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "rig.yaml").write_text("mine")
+    with pytest.raises(MonobinoError, match="not a monobino output"):
+        write_capture(tiny_capture, tmp_path / "mine")
+    assert (tmp_path / "mine" / "rig.yaml").read_text() == "mine"
+
+
 def test_out_is_the_current_folder(tmp_path, tiny_capture_dir, earlier_result, monkeypatch, capfd):
     shutil.copytree(earlier_result, tmp_path / "out")
     before = snapshot(tmp_path)

@@ -33,6 +33,7 @@ MARKER = ".monobino-output.json"
 
 LEGACY_SIGNATURES: dict[str, tuple[str, ...]] = {
     "run": ("method.txt", "disparity.pfm"),
+    "capture": ("rig.yaml", "rgb.png", "ir.png", "reference.png"),
     "evaluation": ("results.json",),
     "training": ("checkpoint.pt",),
     "demo": ("capture/rig.yaml",),
