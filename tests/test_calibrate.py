@@ -121,3 +121,14 @@ def test_calibrate_failures_are_one_line_errors(tmp_path, calibration_dir, true_
     assert "do not fit flat walls" in fails(bent)
     (tmp_path / "empty").mkdir()
     assert "stereo" in fails(tmp_path / "empty")
+
+
+def test_a_device_whose_cameras_have_their_own_sizes_calibrates(tmp_path):
+    rig = preset("d415-quarter")  # RGB 480x270, IR 320x180, a rotated pair, the emitter 27 mm right
+    render_calibration_set(rig, tmp_path / "calib", views=12, seed=3)
+    got, reference, report = calibrate_folder(tmp_path / "calib", BoardConfig())
+    assert got.rgb.size == (480, 270) and got.ir.size == (320, 180) and reference.shape == (180, 320)
+    np.testing.assert_allclose([got.rgb.fx, got.ir.fx], [rig.rgb.fx, rig.ir.fx], rtol=0.01)
+    np.testing.assert_allclose(got.T_rgb_from_ir[:3, 3], rig.T_rgb_from_ir[:3, 3], atol=0.001)
+    assert got.msl_baseline_m == pytest.approx(rig.msl_baseline_m, rel=0.05)
+    assert report.stereo_rms_px < 0.3

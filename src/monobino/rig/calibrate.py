@@ -87,14 +87,15 @@ def calibrate_cameras(views: list[tuple[str, np.ndarray, np.ndarray]], board: Bo
     """Both cameras' intrinsics and distortion and ``T_ir_from_rgb`` from checkerboard views.
 
     Args:
-        views: (name, RGB grey uint8, IR grey uint8), the same board pose in both images.
+        views: (name, RGB grey uint8, IR grey uint8), the same board pose in both images (each camera
+            at its own size).
         board: the board.
         report: filled with the per-view errors and the views found, dropped or without the board.
 
     Returns:
         The RGB camera, the IR camera, (4, 4) ``T_ir_from_rgb`` (metres).
     """
-    size = (views[0][1].shape[1], views[0][1].shape[0])
+    sizes = {1: (views[0][1].shape[1], views[0][1].shape[0]), 2: (views[0][2].shape[1], views[0][2].shape[0])}
     obj = board.object_points()
     found = []
     for name, rgb, ir in views:
@@ -113,7 +114,7 @@ def calibrate_cameras(views: list[tuple[str, np.ndarray, np.ndarray]], board: Bo
         cams, errs = [], {}
         for side in (1, 2):
             pts = [f[side] for f in found]
-            rms, K, D, rvecs, tvecs = cv2.calibrateCamera(objs, pts, size, None, None, flags=flags)
+            rms, K, D, rvecs, tvecs = cv2.calibrateCamera(objs, pts, sizes[side], None, None, flags=flags)
             cams.append((K, D))
             for (name, *_), p, rv, tv in zip(found, pts, rvecs, tvecs):
                 errs.setdefault(name, {})["rgb" if side == 1 else "ir"] = _view_rms(obj, p, rv, tv, K, D)
@@ -128,12 +129,13 @@ def calibrate_cameras(views: list[tuple[str, np.ndarray, np.ndarray]], board: Bo
     report.views_used = [f[0] for f in found]
     report.rms_px = {n: {k: round(v, 4) for k, v in e.items()} for n, e in errs.items()}
     (K1, D1), (K2, D2) = cams
+    # With the intrinsics fixed, the image size only seeds OpenCV's solver: each camera keeps its own.
     rms, *_, R, T, _, _ = cv2.stereoCalibrate([obj] * len(found), [f[1] for f in found], [f[2] for f in found],
-                                              K1, D1, K2, D2, size, flags=cv2.CALIB_FIX_INTRINSIC)
+                                              K1, D1, K2, D2, sizes[1], flags=cv2.CALIB_FIX_INTRINSIC)
     report.stereo_rms_px = float(rms)
     T_ir_from_rgb = np.eye(4)
     T_ir_from_rgb[:3, :3], T_ir_from_rgb[:3, 3] = R, T.ravel()
-    return _camera(K1, D1, size), _camera(K2, D2, size), T_ir_from_rgb
+    return _camera(K1, D1, sizes[1]), _camera(K2, D2, sizes[2]), T_ir_from_rgb
 
 
 def wall_plane(board_ir: np.ndarray, ir: PinholeCamera, board: BoardConfig, name: str = "wall") -> tuple[np.ndarray, float, float]:
@@ -270,9 +272,11 @@ def calibrate_folder(folder: Path, board: BoardConfig) -> tuple[Rig, np.ndarray,
         if not ir_path.exists():
             raise MonobinoError(f"{ir_path}: missing (the IR image of {rgb_path.name})")
         u8 = [np.rint(255 * read_image(p, grey=True)).astype(np.uint8) for p in (rgb_path, ir_path)]
-        if u8[0].shape != u8[1].shape:
-            raise MonobinoError(f"{ir_path}: {u8[1].shape[1]}x{u8[1].shape[0]}, but {rgb_path.name} is "
-                                f"{u8[0].shape[1]}x{u8[0].shape[0]}")
+        # Each camera keeps one size over all its views (the RGB and IR cameras may differ).
+        for img, path, first in zip(u8, (rgb_path, ir_path), views[0][1:] if views else u8):
+            if img.shape != first.shape:
+                raise MonobinoError(f"{path}: {img.shape[1]}x{img.shape[0]}, the camera's other views are "
+                                    f"{first.shape[1]}x{first.shape[0]}")
         views.append((rgb_path.stem.removeprefix("rgb_"), *u8))
     if not views:
         raise MonobinoError(f"{stereo}: no rgb_NN.png images")
@@ -293,7 +297,7 @@ def calibrate_folder(folder: Path, board: BoardConfig) -> tuple[Rig, np.ndarray,
         images = [read_image(p, grey=True) for p in shots]
         for p, img in zip(shots, images):
             if img.shape != (ir.height, ir.width):
-                raise MonobinoError(f"{p}: {img.shape[1]}x{img.shape[0]}, the cameras are {ir.width}x{ir.height}")
+                raise MonobinoError(f"{p}: {img.shape[1]}x{img.shape[0]}, the IR camera's views are {ir.width}x{ir.height}")
         speckles.append(np.mean(images, axis=0).astype(np.float32))
     c = projector_centre(speckles, planes, ir, [d.name for d in wall_dirs], report)
     T_projector_from_ir = np.eye(4)

@@ -52,6 +52,8 @@ REFERENCE_RANGE_M = (0.1, 20.0)
 MAX_ROTATION_DEG = 30.0
 """Largest rotation between the RGB and IR cameras, and largest angle of the stereo baseline to the
 RGB camera's x axis: a rig beyond either is not a left–right stereo pair."""
+MAX_PROJECTOR_OFF_AXIS = 0.15
+"""Largest hypot(y, z) / |x| of the projector's offset from the IR camera (8.5 degrees)."""
 MAX_TANGENTIAL = 0.1
 """Largest |p1|, |p2| of a lens (real lenses: below 0.01)."""
 
@@ -236,10 +238,12 @@ def rig_from_dict(d: Any, source: str = "rig") -> Rig:
     c = rig.projector_centre_in_ir
     _in_range(float(np.linalg.norm(c)), *BASELINE_RANGE_M, _where(source, "T_projector_from_ir") +
               " (projector offset)", " m")
-    if abs(c[0]) < 1e-4 or np.hypot(c[1], c[2]) > 0.05 * abs(c[0]):
+    # Off the x axis by up to MAX_PROJECTOR_TILT the IR–projector pair is rectified; a calibrated
+    # device's y and z offsets are a millimetre or two (8% of a D415's 27 mm).
+    if abs(c[0]) < 1e-4 or np.hypot(c[1], c[2]) > MAX_PROJECTOR_OFF_AXIS * abs(c[0]):
         raise MonobinoError(
             f"{_where(source, 'T_projector_from_ir')}: the projector must be offset along the IR camera's x axis "
-            f"(offset {c.round(4).tolist()} m)"
+            f"(offset {c.round(4).tolist()} m; y and z at most {MAX_PROJECTOR_OFF_AXIS:g} of x)"
         )
     return rig
 
