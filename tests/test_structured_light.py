@@ -254,6 +254,12 @@ def test_projector_off_the_x_axis_is_rectified():
         rel = np.abs(ok.depth_m[ok.valid] / cap.gt.depth_ir_m[ok.valid] - 1)
         # The same accuracy as the ideal rig's (test_msl_recovers_walls_and_slanted_planes).
         assert ok.density > least and np.median(rel) < 0.01, f"{z} m: density {ok.density:.2f}, error {np.median(rel):.4f}"
+        if z == 1.0:
+            # The rectified grid holds the whole IR image: its corners are matched too (a grid of the
+            # IR image's size cropped them: 0.94 of the wall).
+            assert ok.density > 0.98
+            for corner in (ok.valid[:40, :40], ok.valid[:40, -40:], ok.valid[-40:, :40], ok.valid[-40:, -40:]):
+                assert corner.mean() > 0.8
     bad = msl_depth(cap.ir, reference, ignored)  # at 3 m the dots are a pixel off their rows
     assert bad.density < ok.density - 0.3
 

@@ -56,7 +56,7 @@ def dot_response(img: np.ndarray, dot_px: int) -> np.ndarray:
 
 
 def detect_dots(img: np.ndarray, dot_px: int = 3, k_noise: float = 2.0, rel_peak: float = 0.5,
-                smooth_px: float = 0.6) -> np.ndarray:
+                smooth_px: float = 0.6, noise_window: tuple[slice, slice] | None = None) -> np.ndarray:
     """1 where a pixel belongs to a projector dot.
 
     Invariant to an affine change of brightness (gain and offset), since the top-hat ignores the
@@ -68,6 +68,7 @@ def detect_dots(img: np.ndarray, dot_px: int = 3, k_noise: float = 2.0, rel_peak
         k_noise: a dot pixel's top-hat exceeds this many noise sigmas.
         rel_peak: ... and this fraction of the largest top-hat within ``dot_px`` of it.
         smooth_px: Gaussian sigma of the matched filter, pixels (0 = none).
+        noise_window: (rows, columns) where the noise is measured; None = the whole image.
 
     Returns:
         (H, W) uint8 in {0, 1}.
@@ -76,7 +77,7 @@ def detect_dots(img: np.ndarray, dot_px: int = 3, k_noise: float = 2.0, rel_peak
     if smooth_px > 0:
         f = cv2.GaussianBlur(f, (0, 0), smooth_px)
     th = dot_response(f, dot_px)
-    s = noise_sigma(f)
+    s = noise_sigma(f if noise_window is None else f[noise_window])
     peak = cv2.dilate(th, cv2.getStructuringElement(cv2.MORPH_RECT, (dot_px, dot_px)), borderType=cv2.BORDER_REPLICATE)
     return ((th > k_noise * max(s, 1e-6)) & (th >= rel_peak * peak)).view(np.uint8)
 

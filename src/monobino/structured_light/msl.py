@@ -134,6 +134,11 @@ class PreparedReference:
     f_b: float
     has_dots: bool = True
     """False when the reference shows too few dots (:data:`MIN_REFERENCE_DOTS`): structured light is off."""
+    rect_size: tuple[int, int] | None = None
+    """(width, height) of the rectified grid (it holds the whole IR image); None when not rectified."""
+    frame: tuple[int, int, int, int] | None = None
+    """(x0, y0, width, height) of the IR image's own extent in the rectified grid, full size, where
+    the noise is measured; None when not rectified."""
 
 
 def _rotation_to_x(c: np.ndarray) -> np.ndarray:
@@ -148,9 +153,23 @@ def _rotation_to_x(c: np.ndarray) -> np.ndarray:
     return np.eye(3) + vx + vx @ vx * ((1 - cth) / s**2)
 
 
-def _geometry(rig: Rig) -> tuple[np.ndarray | None, np.ndarray, float]:
-    """Rectifying rotation of the IR–projector pair (None if not needed), the reference wall's
-    inverse depth plane in rectified pixels, and f·b."""
+@dataclass(frozen=True, eq=False)
+class _Geometry:
+    """The IR–projector pair's rectification: rotation ``R`` (None when none is needed), the
+    rectified camera ``K`` and grid ``size`` (width, height) that holds the whole IR image turned
+    by ``R``, the reference wall's inverse-depth plane in rectified pixels, f·b (px·m), and
+    ``frame``: (x0, y0) of the IR image's own extent within that grid, where the image statistics
+    (dot spacing, noise) are measured as for an unrectified image."""
+
+    R: np.ndarray | None
+    K: np.ndarray
+    size: tuple[int, int]
+    inv_z_ref: np.ndarray
+    f_b: float
+    frame: tuple[int, int] = (0, 0)
+
+
+def _geometry(rig: Rig) -> _Geometry:
     c = rig.projector_centre_in_ir
     f = rig.ir.fx
     if abs(c[0]) < 1e-6:
@@ -160,25 +179,38 @@ def _geometry(rig: Rig) -> tuple[np.ndarray | None, np.ndarray, float]:
     # Rotation angle times the focal length: how far pixels move. Below 0.05 px nothing is resampled.
     angle = np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))
     if angle * f < 0.05:
-        return None, rig.reference_inverse_depth(K), f * float(c[0])
+        return _Geometry(None, K, rig.ir.size, rig.reference_inverse_depth(K), f * float(c[0]))
     if np.hypot(c[1], c[2]) > 0.5 * abs(c[0]):
         raise MonobinoError("rig: the projector's offset from the IR camera is mostly along y or z "
                             f"({c[0]:.4f}, {c[1]:.4f}, {c[2]:.4f} m); structured light needs it along x")
+    # The grid: the bounding box of the IR image's border turned by R, at the IR camera's own focal
+    # lengths, so that no IR pixel is cropped.
+    w, h = rig.ir.size
+    edge = np.concatenate([np.stack([np.arange(w), np.zeros(w)], -1), np.stack([np.arange(w), np.full(w, h - 1)], -1),
+                           np.stack([np.zeros(h), np.arange(h)], -1), np.stack([np.full(h, w - 1), np.arange(h)], -1)])
+    p = np.column_stack([edge, np.ones(len(edge))]) @ (K @ R @ np.linalg.inv(K)).T
+    uv = p[:, :2] / p[:, 2:3]
+    lo = np.minimum(np.floor(uv.min(0)), 0)
+    size = np.minimum(np.maximum(np.ceil(uv.max(0)) + 1, [w, h]) - lo, 2 * np.array([w, h]))
+    K_rect = K.copy()
+    K_rect[:2, 2] -= lo
     # The reference wall n . X = d of the IR frame, seen from the rotated camera: (R n) . X' = d; for the
     # ray K^-1 (u, v, 1) its inverse depth is (R n) . K^-1 (u, v, 1) / d, affine in (u, v).
-    return R, rig.reference_inverse_depth(K, R), f * float((R @ c)[0])
+    return _Geometry(R, K_rect, (int(size[0]), int(size[1])), rig.reference_inverse_depth(K_rect, R),
+                     f * float((R @ c)[0]), (int(-lo[0]), int(-lo[1])))
 
 
-def _back_maps(rig: Rig, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    K = rig.ir.K
-    H = K @ R @ np.linalg.inv(K)
+def _back_maps(rig: Rig, geo: _Geometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """IR pixels → the rectified grid: the homography, each IR pixel's rectified position and the IR
+    z per rectified z there."""
+    H = geo.K @ geo.R @ np.linalg.inv(rig.ir.K)
     w, h = rig.ir.size
     u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
     p = np.stack([u, v, np.ones_like(u)], -1) @ H.T
     back = (p[..., :2] / p[..., 2:3]).astype(np.float32)
     # IR z of the point at rectified depth z' along the rectified ray of p': (R^T K^-1 p')_z / (K^-1 p')_z.
-    ray = np.concatenate([back, np.ones((h, w, 1), np.float32)], -1) @ np.linalg.inv(K).T
-    z_factor = (ray @ R)[..., 2] / ray[..., 2]
+    ray = np.concatenate([back, np.ones((h, w, 1), np.float32)], -1) @ np.linalg.inv(geo.K).T
+    z_factor = (ray @ geo.R)[..., 2] / ray[..., 2]
     return H, back, z_factor.astype(np.float32)
 
 
@@ -186,13 +218,12 @@ def shift_range(rig: Rig, config: MSLConfig, min_depth_m: float = MIN_DEPTH_M, l
     """Integer shifts ``t = u_ref - u_live`` (rectified pixels at 1/2^level of full size) that cover
     ``[min_depth_m, config.max_depth_m]`` everywhere in the image, with one more at each end for
     the subpixel fit → (t_min, n_hyp)."""
-    _, inv, f_b = _geometry(rig)
-    return _shift_range(rig, inv, f_b, config, min_depth_m, level)
+    return _shift_range(_geometry(rig), config, min_depth_m, level)
 
 
-def _shift_range(rig: Rig, inv: np.ndarray, f_b: float, config: MSLConfig, min_depth_m: float,
-                 level: int) -> tuple[int, int]:
-    w, h = rig.ir.size
+def _shift_range(geo: _Geometry, config: MSLConfig, min_depth_m: float, level: int) -> tuple[int, int]:
+    inv, f_b = geo.inv_z_ref, geo.f_b
+    w, h = geo.size
     corners = np.array([[0, 0, 1], [w - 1, 0, 1], [0, h - 1, 1], [w - 1, h - 1, 1]], float)
     inv_w = corners @ inv
     t = np.array([f_b * (iw - 1.0 / z) for iw in inv_w for z in (min_depth_m, config.max_depth_m)]) / 2**level
@@ -263,11 +294,22 @@ def _upsample(coarse: np.ndarray, s: int, shape: tuple[int, int], interpolation:
     return out
 
 
-def _detect(img: np.ndarray, config: MSLConfig, dot_spacing_px: float, level: int) -> np.ndarray:
-    """Dots of an image at the matching level, the same way for the reference and the live image."""
+def _window(frame: tuple[int, int, int, int] | None, level: int = 0) -> tuple[slice, slice] | None:
+    """(rows, columns) at ``level`` of a full-size (x0, y0, width, height) window; None for None."""
+    if frame is None:
+        return None
+    x0, y0, w, h = (v // 2**level for v in frame)
+    return slice(y0, y0 + h), slice(x0, x0 + w)
+
+
+def _detect(img: np.ndarray, config: MSLConfig, dot_spacing_px: float, level: int,
+            frame: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    """Dots of an image at the matching level, the same way for the reference and the live image
+    (``frame``: where a rectified grid's noise is measured, :attr:`PreparedReference.frame`)."""
     spacing = dot_spacing_px / 2**level
     # The top-hat's square: 3 px where dots are a few pixels apart, 5 px where they are far apart.
-    return detect_dots(img, 3 if spacing < 10 else 5, config.k_noise, config.rel_peak, config.smooth * spacing)
+    return detect_dots(img, 3 if spacing < 10 else 5, config.k_noise, config.rel_peak, config.smooth * spacing,
+                       _window(frame, level))
 
 
 def prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig = MSLConfig(),
@@ -288,31 +330,36 @@ def prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig = MSLCo
     ref = np.ascontiguousarray(reference, dtype=np.float32)
     if rig.ir.has_distortion:
         ref = cv2.undistort(ref, rig.ir.K, rig.ir.D)
-    R, inv, f_b = _geometry(rig)
-    H = back = z_factor = None
-    if R is not None:
-        H, back, z_factor = _back_maps(rig, R)
-        ref = cv2.warpPerspective(ref, H, (ref.shape[1], ref.shape[0]), flags=cv2.INTER_LINEAR, borderValue=0.0)
-    # The dot spacing, measured where it is cheap and certain: blobs of the full-size reference.
-    density = dot_density(detect_dots(ref, 3, 4.0, 0.5))
+    geo = _geometry(rig)
+    inv, f_b = geo.inv_z_ref, geo.f_b
+    H = back = z_factor = frame = None
+    if geo.R is not None:
+        H, back, z_factor = _back_maps(rig, geo)
+        ref = cv2.warpPerspective(ref, H, geo.size, flags=cv2.INTER_LINEAR, borderValue=0.0)
+        frame = (*geo.frame, *rig.ir.size)
+    # The dot spacing, measured where it is cheap and certain: blobs of the full-size reference (in
+    # a rectified grid, within the IR image's own extent).
+    window = _window(frame) or (slice(None), slice(None))
+    density = dot_density(np.ascontiguousarray(detect_dots(ref, 3, 4.0, 0.5)[window]))
     spacing = 1.0 / np.sqrt(max(density, 1e-6))
     level = 0
     while spacing / 2**level > config.max_dot_spacing_px and level < 3:
         level += 1
     win = config.window or 2 * int(round((np.sqrt(config.dots_per_window) * spacing / 2**level - 1) / 2)) + 1
     win = max(win, 5)
-    ct_min, cn = _shift_range(rig, inv, f_b, config, min_depth_m, level)
-    n_dots = int(round(density * ref.size))
+    ct_min, cn = _shift_range(geo, config, min_depth_m, level)
+    n_dots = int(round(density * reference.size))
     if n_dots < MIN_REFERENCE_DOTS or win > MAX_WINDOW:
         warnings.warn(MonobinoWarning(
             f"reference image: {n_dots} projector dots found (at least {MIN_REFERENCE_DOTS} needed, spread over the "
             "image): structured light is off, stereo runs alone"), stacklevel=2)
         prep = PreparedReference(level, win // 2, ct_min, cn, np.zeros((1, 1), np.uint8), float(spacing), H, back,
-                                 z_factor, inv, f_b, has_dots=False)
+                                 z_factor, inv, f_b, False, geo.size if H is not None else None, frame)
     else:
-        ref_b = _detect(_downsample(ref, level), config, spacing, level)
+        ref_b = _detect(_downsample(ref, level), config, spacing, level, frame)
         padded = pad_reference(ref_b, ct_min, cn, win // 2)
-        prep = PreparedReference(level, win // 2, ct_min, cn, padded, float(spacing), H, back, z_factor, inv, f_b)
+        prep = PreparedReference(level, win // 2, ct_min, cn, padded, float(spacing), H, back, z_factor, inv, f_b,
+                                 True, geo.size if H is not None else None, frame)
     if len(_REFERENCE_CACHE) >= 4:
         _REFERENCE_CACHE.pop(next(iter(_REFERENCE_CACHE)))
     _REFERENCE_CACHE[key] = prep
@@ -375,16 +422,15 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
     if rig.ir.has_distortion:
         live = cv2.undistort(live, rig.ir.K, rig.ir.D)
     if prep.homography is not None:
-        live = cv2.warpPerspective(live, prep.homography, (live.shape[1], live.shape[0]), flags=cv2.INTER_LINEAR,
-                                   borderValue=0.0)
+        live = cv2.warpPerspective(live, prep.homography, prep.rect_size, flags=cv2.INTER_LINEAR, borderValue=0.0)
     h, w = live.shape
     live_l = _downsample(live, prep.level)
-    live_b = _detect(live_l, config, prep.dot_spacing_px, prep.level)
+    live_b = _detect(live_l, config, prep.dot_spacing_px, prep.level, prep.frame)
     r = prep.radius
     weak = min(config.weak_uniqueness, config.uniqueness)
     shift, conf = block_match(live_b, prep.padded, prep.t_min, prep.n_hyp, r, config.max_cost, weak,
                               config.lr_tolerance, config.min_fill)
-    hl, wl = live_l.shape
+    hl, wl = live_l.shape if prep.frame is None else (prep.frame[3] // 2**prep.level, prep.frame[2] // 2**prep.level)
     max_size = int(round(config.speckle_size * (hl * wl) / (1280 * 960)))
     guide = None
     if weak < config.uniqueness:
