@@ -134,3 +134,26 @@ def test_bad_input_one_line_no_traceback_and_old_result_kept(tmp_path, tiny_capt
     assert (out / "disparity.pfm").read_bytes() == before
     r = _cli("evaluate", str(tmp_path / "nowhere"))
     assert r.returncode == 2 and "does not exist" in r.stderr
+
+
+@pytest.mark.parametrize("method,max_depth", [("sgbm+fill", 0.0), ("msl+guided-sgm+fill", 2.0)])
+def test_depth_outputs_stay_in_the_search_range_and_the_cloud_holds_the_pixels_of_depth_png(
+        tmp_path, tiny_capture_dir, method, max_depth):
+    from monobino.pipeline import rig_disparity_range
+    from monobino.rig import load_rig, rectification
+
+    out = tmp_path / "out"
+    assert main(["run", str(tiny_capture_dir), "--out", str(out), "--method", method,
+                 "--pipeline.max-depth-m", str(max_depth)]) == 0
+    rect = rectification(load_rig(out / "rig.yaml"))
+    fb = rect.baseline_m * rect.focal_px
+    lo, hi = fb / rig_disparity_range(rect), max_depth or fb
+    depth = read_depth_png(out / "depth.png")
+    assert np.nanmin(depth) >= lo - 5e-4 and np.nanmax(depth) <= hi + 5e-4
+    if max_depth:
+        assert np.nanmax(depth) > max_depth - 0.1  # the room reaches past it: the cut is what bounds it
+    pts, _ = read_ply(out / "cloud.ply")
+    assert len(pts) == np.isfinite(depth).sum()
+    np.testing.assert_allclose(pts[:, 2], depth[np.isfinite(depth)], atol=5e-4)
+    # The dense disparity (what benchmarks score) is not cut.
+    assert np.isfinite(read_pfm(out / "disparity.pfm")).mean() >= np.isfinite(depth).mean()

@@ -292,7 +292,7 @@ def cmd_run(args: RunArgs) -> int:
             page = "report.html" if args.outputs == "all" else "depth.png"
             done.append((folder.name, f"{folder.name}/{page}", f"{100 * np.isfinite(res.depth_m).mean():.1f}%"))
             finished.append(time.perf_counter())
-            print(f"{folder.name}: {method}: {100 * np.isfinite(res.disparity).mean():.1f}% of pixels with depth "
+            print(f"{folder.name}: {method}: {100 * np.isfinite(res.depth_m).mean():.1f}% of pixels with depth "
                   f"(the IR camera sees {seen:.1f}% of the RGB image), structured light {100 * res.msl.density:.1f}%, "
                   f"{seconds:.2f} s; writing {out}")
         if writing is not None:

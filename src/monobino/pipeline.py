@@ -97,6 +97,9 @@ class PipelineConfig:
     min_depth_m: float = MIN_DEPTH_M
     """Nearest depth searched, metres: sets the stereo matchers' disparity range and the structured
     light's shift range."""
+    max_depth_m: float = 0.0
+    """Farthest depth a depth output (depth.png, the cloud) holds, metres; 0 = the depth of a
+    one-pixel disparity (f·B / 1 px), the least a matcher resolves. The disparity map is not cut."""
     device: str = "auto"
     """Where networks run: ``auto`` (CUDA if available), ``cpu`` or ``cuda``."""
     precision: Literal["auto", "fp32", "bf16"] = "auto"
@@ -108,8 +111,9 @@ class PipelineConfig:
 class DepthResult:
     """One method's output for one capture, aligned with the original RGB image.
 
-    ``disparity``: (H, W) float32, pixels of the rectified pair, NaN = none; ``depth_m``: (H, W)
-    float32 z-depth in the RGB frame, metres, NaN = none; ``msl_depth_m``: structured-light depth
+    ``disparity``: (H, W) float32, pixels of the rectified pair, NaN = none (the dense answer, what
+    benchmarks score); ``depth_m``: (H, W) float32 z-depth in the RGB frame, metres, NaN = none or
+    outside the depth range (:attr:`DepthStream.depth_range_m`); ``msl_depth_m``: structured-light depth
     moved into the RGB frame (``Z'_m``); ``hints``: the sparse hint disparity offered to guided methods
     (rectified grid); ``msl``: the raw structured-light result in the IR frame.
     """
@@ -229,7 +233,8 @@ class DepthStream:
     rectification maps, the prepared reference image (binarised, laid out, rectified with the
     projector), the disparity range and the loaded network. :meth:`process` then turns an
     (RGB, IR) pair into a :class:`DepthResult`, and leaves the time of each stage in
-    :attr:`timings` (seconds).
+    :attr:`timings` (seconds). :attr:`depth_range_m` is (nearest, farthest) depth a depth output
+    holds, metres: the depths of the largest disparity searched and of ``max_depth_m`` (or one pixel).
 
     Args:
         rig: the device.
@@ -247,6 +252,11 @@ class DepthStream:
         self.rig, self.reference, self.method, self.config = rig, reference, method, config
         self.rect = rectification(rig)
         self.num_disparities = rig_disparity_range(self.rect, config.min_depth_m)
+        if config.max_depth_m < 0 or not np.isfinite(config.max_depth_m):
+            raise MonobinoError(f"--pipeline.max-depth-m: must be >= 0 (0 = automatic), got {config.max_depth_m}")
+        fb = self.rect.baseline_m * self.rect.focal_px
+        # Depths outputs may hold: from the largest disparity searched to the smallest resolved.
+        self.depth_range_m = (fb / self.num_disparities, config.max_depth_m or fb / 1.0)
         self.prepared = prepare_reference(reference, rig, config.msl, config.min_depth_m)
         base = method.removesuffix(FILL_SUFFIX)
         # The structured light's weak-match guide is made only for a method that uses it: the
@@ -301,10 +311,13 @@ class DepthStream:
                 match_rectified(self.method, left, right, hints, self.num_disparities, cfg, hint_dense, guide))
             lap("matcher")
         depth_rect = disparity_to_depth(disp_rect, rect.baseline_m, rect.focal_px)
+        depth_m = rect.depth_to_original_rgb(depth_rect)
+        lo, hi = self.depth_range_m
+        depth_m[~((depth_m >= lo) & (depth_m <= hi))] = np.nan
         result = DepthResult(
             method=self.method,
             disparity=rect.to_original_rgb(disp_rect),
-            depth_m=rect.depth_to_original_rgb(depth_rect),
+            depth_m=depth_m,
             msl_depth_m=rect.depth_to_original_rgb(z_rect),
             hints=hints,
             msl=msl,

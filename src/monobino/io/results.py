@@ -52,6 +52,9 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
         raise ValueError(f"outputs: 'all' or 'depth', got {outputs!r}")
     camera, rgb = capture.rig.rgb, capture.rgb
     gt = capture.gt.disparity if capture.gt is not None else None
+    # depth.png and cloud.ply hold the same pixels: those a uint16 millimetre can hold (1 mm to 65.535 m).
+    depth_m = np.where(np.isfinite(depth_m) & (np.rint(depth_m * 1000) >= 1) & (np.rint(depth_m * 1000) <= 65535),
+                       depth_m, np.nan).astype(np.float32)
     if undistort:
         camera, maps = camera.undistorted()
         if maps is not None:
