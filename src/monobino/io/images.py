@@ -39,7 +39,7 @@ def image_size(path: str | Path) -> tuple[int, int]:
                 w, h = im.size
     except Image.DecompressionBombError:
         raise MonobinoError(f"{path}: the image claims more than {MAX_PIXELS} pixels; refused") from None
-    except OSError:
+    except Exception:  # a hostile header can make a decoder raise anything: it is not an image
         raise MonobinoError(f"{path}: not an image file, or unreadable") from None
     if w <= 0 or h <= 0 or w * h > MAX_PIXELS:
         raise MonobinoError(f"{path}: the image claims {w}x{h} pixels (at most {MAX_PIXELS} are read); refused")
