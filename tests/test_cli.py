@@ -1,4 +1,5 @@
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -46,8 +47,10 @@ def test_run_writes_aligned_outputs(tmp_path, tiny_capture_dir, tiny_capture, me
     assert len(pts) == np.isfinite(depth).sum() and cols is not None
     for name in ("msl_depth.png", "disparity_preview.png", "depth_preview.png", "error.png"):
         assert (out / name).exists()
-    # Outputs are readable by others, as a plain write would make them (umask 022 here).
-    assert (out.stat().st_mode & 0o777) == 0o755 and ((out / "depth.png").stat().st_mode & 0o777) == 0o644
+    # Outputs get the permissions a plain mkdir / open would give them (the umask's, not mkdtemp's 0700).
+    mask = os.umask(0)
+    os.umask(mask)
+    assert (out.stat().st_mode & 0o777) == 0o777 & ~mask and ((out / "depth.png").stat().st_mode & 0o777) == 0o666 & ~mask
 
 
 def test_evaluate_writes_table_and_reuses_its_cache(tmp_path, tiny_capture_dir, capsys):
