@@ -160,3 +160,5 @@ def test_depth_outputs_stay_in_the_search_range_and_the_cloud_holds_the_pixels_o
     np.testing.assert_allclose(pts[:, 2], depth[np.isfinite(depth)], atol=5e-4)
     # The dense disparity (what benchmarks score) is not cut.
     assert np.isfinite(read_pfm(out / "disparity.pfm")).mean() >= np.isfinite(depth).mean()
+    # The report gives the error in depth units too.
+    assert "In depth units" in (out / "report.html").read_text() and "AbsRel" in (out / "report.html").read_text()

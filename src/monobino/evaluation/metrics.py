@@ -109,3 +109,56 @@ def disparity_metrics(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray | None 
     s = MetricSums()
     s.add(pred, gt, mask, missing)
     return s.result()
+
+
+@dataclass(frozen=True)
+class DepthMetrics:
+    """Depth-unit metrics over pixels where both the prediction and the ground truth have a depth.
+
+    ``abs_rel``: mean |Z - Z_gt| / Z_gt; ``mae_mm``, ``rmse_mm``: millimetres; ``delta_1_25``: % of
+    pixels with max(Z / Z_gt, Z_gt / Z) < 1.25; ``off_2pct`` / ``off_5pct`` / ``off_10pct``: % off by
+    more than 2 / 5 / 10 % of the true depth; ``density``: % of the ground-truth pixels that have a depth.
+    """
+
+    abs_rel: float
+    mae_mm: float
+    rmse_mm: float
+    delta_1_25: float
+    off_2pct: float
+    off_5pct: float
+    off_10pct: float
+    density: float
+    n_pixels: int
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def depth_metrics(pred_m: np.ndarray, gt_m: np.ndarray) -> DepthMetrics:
+    """Depth-unit metrics of a z-depth map against ground truth (pixels without a prediction are left
+    out and counted by ``density``).
+
+    Args:
+        pred_m: (H, W) float, metres, NaN or <= 0 = none.
+        gt_m: (H, W) float, metres, NaN, inf or <= 0 = unknown.
+
+    >>> m = depth_metrics(np.array([[1.0, 2.2, np.nan]]), np.array([[1.0, 2.0, 3.0]]))
+    >>> round(m.abs_rel, 3), round(m.mae_mm, 1), round(m.off_5pct, 1), round(m.density, 1)
+    (0.05, 100.0, 50.0, 66.7)
+    """
+    if pred_m.shape != gt_m.shape:
+        raise ValueError(f"pred {pred_m.shape} and gt {gt_m.shape} differ in shape")
+    has_gt = np.isfinite(gt_m) & (gt_m > 0)
+    ok = has_gt & np.isfinite(pred_m) & (pred_m > 0)
+    p, g = pred_m[ok].astype(np.float64), gt_m[ok].astype(np.float64)
+    n = int(ok.sum())
+    if n == 0:
+        nan = float("nan")
+        return DepthMetrics(nan, nan, nan, nan, nan, nan, nan, 0.0, 0)
+    rel = np.abs(p - g) / g
+    ratio = np.maximum(p / g, g / p)
+    return DepthMetrics(
+        abs_rel=float(rel.mean()), mae_mm=float(1000 * np.abs(p - g).mean()),
+        rmse_mm=float(1000 * np.sqrt(((p - g) ** 2).mean())), delta_1_25=float(100 * (ratio < 1.25).mean()),
+        off_2pct=float(100 * (rel > 0.02).mean()), off_5pct=float(100 * (rel > 0.05).mean()),
+        off_10pct=float(100 * (rel > 0.10).mean()), density=float(100 * n / max(int(has_gt.sum()), 1)), n_pixels=n)

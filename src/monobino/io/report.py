@@ -137,7 +137,8 @@ def fmt(x: float | None, pct: bool = False) -> str:
 
 
 def write_run_report(path: Path, title: str, panels: list[tuple[str, np.ndarray, str | None]],
-                     facts: list[tuple[str, str]], metrics: dict | None = None) -> None:
+                     facts: list[tuple[str, str]], metrics: dict | None = None,
+                     depth_metrics: dict | None = None) -> None:
     """Write ``report.html`` for one run.
 
     Args:
@@ -146,6 +147,7 @@ def write_run_report(path: Path, title: str, panels: list[tuple[str, np.ndarray,
         panels: (caption, (H, W) or (H, W, 3) float image in [0, 1], colour-bar data URI or None).
         facts: (name, value) rows: method, rig summary, timings.
         metrics: against ground truth, :class:`~monobino.evaluation.metrics.DisparityMetrics` as a dict.
+        depth_metrics: against ground-truth depth, :class:`~monobino.evaluation.metrics.DepthMetrics` as a dict.
     """
     body = "<div class='grid'>" + "".join(_figure(image_uri(img), cap, bar) for cap, img, bar in panels) + "</div>"
     body += "<h2>Run</h2>" + _table(["", ""], [[html.escape(k), html.escape(v)] for k, v in facts], "facts")
@@ -154,6 +156,13 @@ def write_run_report(path: Path, title: str, panels: list[tuple[str, np.ndarray,
             ["EPE px", "Bad0.5 %", "Bad1 %", "Bad2 %", "density %"],
             [[fmt(metrics["epe"]), fmt(metrics["bad_0_5"], True), fmt(metrics["bad_1"], True),
               fmt(metrics["bad_2"], True), fmt(metrics["density"], True)]], "metrics")
+    if depth_metrics is not None:
+        d = depth_metrics
+        body += "<h2>In depth units (depth.png against the true depth)</h2>" + _table(
+            ["AbsRel", "MAE mm", "RMSE mm", "δ<1.25 %", "off >2% %", "off >5% %", "off >10% %", "density %"],
+            [[fmt(d["abs_rel"]), f"{d['mae_mm']:.1f}", f"{d['rmse_mm']:.1f}", fmt(d["delta_1_25"], True),
+              fmt(d["off_2pct"], True), fmt(d["off_5pct"], True), fmt(d["off_10pct"], True),
+              fmt(d["density"], True)]], "metrics")
     atomic_write_text(path, _page(title, body))
 
 

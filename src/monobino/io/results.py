@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 
 from monobino.atomic import atomic_output_dir
-from monobino.evaluation.metrics import disparity_metrics
+from monobino.evaluation.metrics import depth_metrics, disparity_metrics
 from monobino.io.camera_info import write_camera_files
 from monobino.io.capture import Capture
 from monobino.io.images import write_depth_png, write_image, write_pfm
@@ -52,6 +52,7 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
         raise ValueError(f"outputs: 'all' or 'depth', got {outputs!r}")
     camera, rgb = capture.rig.rgb, capture.rgb
     gt = capture.gt.disparity if capture.gt is not None else None
+    gt_depth = capture.gt.depth_m if capture.gt is not None else None
     # depth.png and cloud.ply hold the same pixels: those a uint16 millimetre can hold (1 mm to 65.535 m).
     depth_m = np.where(np.isfinite(depth_m) & (np.rint(depth_m * 1000) >= 1) & (np.rint(depth_m * 1000) <= 65535),
                        depth_m, np.nan).astype(np.float32)
@@ -61,8 +62,8 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
             def nearest(m):
                 return None if m is None else cv2.remap(m.astype(np.float32), *maps, cv2.INTER_NEAREST,
                                                         borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-            disparity, depth_m, msl_depth_m, msl_confidence, gt = (nearest(m) for m in (
-                disparity, depth_m, msl_depth_m, msl_confidence, gt))
+            disparity, depth_m, msl_depth_m, msl_confidence, gt, gt_depth = (nearest(m) for m in (
+                disparity, depth_m, msl_depth_m, msl_confidence, gt, gt_depth))
             rgb = cv2.remap(rgb, *maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     finite = disparity[np.isfinite(disparity)]
     lo, hi = (np.percentile(finite, [1, 99]) if finite.size else (0.0, 1.0))
@@ -98,17 +99,19 @@ def write_result(out_dir: Path, capture: Capture, disparity: np.ndarray, depth_m
         panels += [("structured-light depth, moved into the RGB camera", previews["msl_depth"], bar),
                    (f"depth: {method}", previews["depth"], bar),
                    ("disparity", previews["disparity"], colour_bar_uri(lo, hi, "disparity, px"))]
-        metrics = None
+        metrics = depth_scores = None
         if gt is not None:
             err = error_map(disparity, gt)
             jobs.append(pool.submit(write_image, stage / "error.png", err))
             panels.append(("error: green 0 → red ≥ 4 px, magenta = no prediction", err, None))
             metrics = disparity_metrics(disparity, gt).as_dict()
+            depth_scores = depth_metrics(depth_m, gt_depth).as_dict()
         facts = [("method", method), ("projector", projector), ("rig", rig_summary(capture.rig)),
                  ("pixels with depth", f"{100 * np.isfinite(depth_m).mean():.1f}%")] + (extra_facts or [])
         if undistort:
             facts.append(("pixel grid", "undistorted (the RGB camera's K, no distortion)"))
         facts += [(f"time: {k}", f"{v:.3f} s") for k, v in (timings or {}).items()]
-        write_run_report(stage / "report.html", f"monobino run: {capture.name or 'capture'}", panels, facts, metrics)
+        write_run_report(stage / "report.html", f"monobino run: {capture.name or 'capture'}", panels, facts, metrics,
+                         depth_scores)
         for job in jobs:
             job.result()  # a failed write raises here, inside the staging folder: nothing is replaced
