@@ -294,7 +294,7 @@ def cmd_run(args: RunArgs) -> int:
             finished.append(time.perf_counter())
             print(f"{folder.name}: {method}: {100 * np.isfinite(res.depth_m).mean():.1f}% of pixels with depth "
                   f"(the IR camera sees {seen:.1f}% of the RGB image), structured light {100 * res.msl.density:.1f}%, "
-                  f"{seconds:.2f} s; writing {out}")
+                  f"{seconds:.2f} s; writing {out / page}")
         if writing is not None:
             _finish_write(writing, single, skip)
     if single:
@@ -422,7 +422,7 @@ def cmd_evaluate(args: EvaluateArgs) -> None:
         output_folder(out, "evaluation", (root,))
         _, md = evaluate_folder(root, out, config)
     print(md)
-    print(f"wrote {out / 'results.json'} and {out / 'results.md'}")
+    print(f"wrote {out / 'results.json'} and {out / 'results.md'}; open {out / 'report.html'}")
 
 
 def cmd_demo(args: DemoArgs) -> None:
@@ -456,7 +456,8 @@ def cmd_demo(args: DemoArgs) -> None:
     _, md = evaluate_folder(cap_dir, args.out / "evaluation", config, progress=False, on_result=write)
     bar.close()
     print(md)
-    print(f"outputs in {args.out}/<method>/ (disparity.pfm, depth.png, cloud.ply, previews); table in {args.out}/evaluation/")
+    print(f"outputs in {args.out}/<method>/ (disparity.pfm, depth.png, cloud.ply, previews); open "
+          f"{args.out}/evaluation/report.html")
 
 
 def cmd_train(args: TrainArgs) -> None:
