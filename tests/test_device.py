@@ -14,7 +14,7 @@ from monobino.cli import main
 from monobino.evaluation.metrics import disparity_metrics
 from monobino.io.capture import read_capture, write_capture
 from monobino.io.images import read_depth_png
-from monobino.io.pointcloud import read_ply
+from monobino.io.pointcloud import depth_to_points, read_ply
 from monobino.pipeline import rig_disparity_range, run_pipeline
 from monobino.rig import PinholeCamera, Rig, load_rig, preset, rectification, rig_from_dict, rig_to_dict, save_rig
 from monobino.rig.rig import transform_points
@@ -44,8 +44,6 @@ def _seen_by_ir(capture) -> np.ndarray:
     """(H, W) bool, RGB grid: pixels whose true surface point lands inside the IR image."""
     rig = capture.rig
     h, w = capture.gt.depth_m.shape
-    from monobino.io.pointcloud import depth_to_points
-
     pts, valid = depth_to_points(capture.gt.depth_m, rig.rgb)
     u, v, z = rig.ir.project_lens(transform_points(rig.T_ir_from_rgb, pts.astype(np.float64)))
     inside = (z > 0) & (u >= 0) & (u <= rig.ir.width - 1) & (v >= 0) & (v <= rig.ir.height - 1)

@@ -11,6 +11,7 @@ import yaml
 from monobino.atomic import atomic_write_text
 from monobino.errors import MonobinoError
 from monobino.rig.camera import PinholeCamera
+from monobino.rig.rigfile import load_yaml
 
 
 def open3d_intrinsics(camera: PinholeCamera) -> dict:
@@ -52,8 +53,6 @@ def read_camera_info(path: Path) -> PinholeCamera:
     Raises:
         MonobinoError: the file is missing or not such a file.
     """
-    from monobino.rig.rigfile import load_yaml
-
     d = load_yaml(path)
     try:
         K = [float(x) for x in d["camera_matrix"]["data"]]

@@ -73,8 +73,8 @@ def view_result(result: Path, host: str = "127.0.0.1", port: int = 8080, seconds
     server.scene.add_point_cloud("/cloud", points=points, colors=colors, point_size=0.004, point_shape="circle")
     if (result / "rig.yaml").is_file():
         rig = load_rig(result / "rig.yaml")
-        w, h = rig.image_size
         for name, cam, T in (("rgb", rig.rgb, np.eye(4)), ("ir", rig.ir, rig.T_rgb_from_ir)):
+            w, h = cam.size  # each camera at its own size
             server.scene.add_camera_frustum(f"/{name}", fov=2 * math.atan(h / 2 / cam.fy), aspect=w / h, scale=0.08,
                                             wxyz=SO3.from_matrix(T[:3, :3]).wxyz, position=T[:3, 3],
                                             color=(220, 60, 60) if name == "rgb" else (60, 60, 220), thickness=0.004)

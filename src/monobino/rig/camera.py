@@ -76,6 +76,14 @@ class PinholeCamera:
         maps = cv2.initUndistortRectifyMap(self.K, self.D, None, self.K, self.size, cv2.CV_32FC1)
         return pinhole, maps
 
+    def border_pixels(self) -> np.ndarray:
+        """(2 (W + H), 2) float64 (u, v) of every pixel on the image's border: where a grid that must
+        hold the whole image, turned or undistorted, finds its bounding box."""
+        w, h = self.size
+        return np.concatenate([np.stack([np.arange(w), np.zeros(w)], -1), np.stack([np.arange(w), np.full(w, h - 1)], -1),
+                               np.stack([np.zeros(h), np.arange(h)], -1),
+                               np.stack([np.full(h, w - 1), np.arange(h)], -1)]).astype(np.float64)
+
     def pixel_rays(self) -> np.ndarray:
         """Rays through every pixel centre, ignoring distortion.
 

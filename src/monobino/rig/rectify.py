@@ -171,10 +171,8 @@ def _full_canvas(rig: Rig, R1: np.ndarray) -> tuple[float, float, float, int, in
     length and holds every pixel of the RGB image rotated by ``R1`` (its border's bounding box)."""
     w, h = rig.rgb.size
     f = float(rig.rgb.fx)
-    edge = np.concatenate([np.stack([np.arange(w), np.zeros(w)], -1), np.stack([np.arange(w), np.full(w, h - 1)], -1),
-                           np.stack([np.zeros(h), np.arange(h)], -1), np.stack([np.full(h, w - 1), np.arange(h)], -1)])
     P = np.array([[f, 0, 0], [0, f, 0], [0, 0, 1.0]])
-    xy = cv2.undistortPoints(edge.astype(np.float64)[:, None, :], rig.rgb.K, rig.rgb.D, R=R1, P=P).reshape(-1, 2)
+    xy = cv2.undistortPoints(rig.rgb.border_pixels()[:, None, :], rig.rgb.K, rig.rgb.D, R=R1, P=P).reshape(-1, 2)
     lo, hi = np.floor(xy.min(0)), np.ceil(xy.max(0))
     size = np.minimum(hi - lo + 1, MAX_CANVAS_SCALE * np.array([w, h]))
     # An over-wide canvas (a wild lens) is trimmed symmetrically about the RGB image's centre.

@@ -186,8 +186,7 @@ def _geometry(rig: Rig) -> _Geometry:
     # The grid: the bounding box of the IR image's border turned by R, at the IR camera's own focal
     # lengths, so that no IR pixel is cropped.
     w, h = rig.ir.size
-    edge = np.concatenate([np.stack([np.arange(w), np.zeros(w)], -1), np.stack([np.arange(w), np.full(w, h - 1)], -1),
-                           np.stack([np.zeros(h), np.arange(h)], -1), np.stack([np.full(h, w - 1), np.arange(h)], -1)])
+    edge = rig.ir.border_pixels()
     p = np.column_stack([edge, np.ones(len(edge))]) @ (K @ R @ np.linalg.inv(K)).T
     uv = p[:, :2] / p[:, 2:3]
     lo = np.minimum(np.floor(uv.min(0)), 0)
