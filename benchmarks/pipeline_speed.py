@@ -43,8 +43,7 @@ def child(capture_dir: str, method: str, frames: int) -> None:
             t1 = time.perf_counter()
             res = stream.process(cap.rgb, cap.ir)
             t2 = time.perf_counter()
-            write_result(Path(out) / "result", cap, res.disparity, res.depth_m, res.msl_depth_m, method,
-                         msl_confidence=res.msl_confidence(cap.rig))
+            write_result(Path(out) / "result", cap, res)
             t3 = time.perf_counter()
             rows.append({"load": t1 - t0, **stream.timings, "write": t3 - t2, "frame": t3 - t0, "process": t2 - t1})
     steady = rows[1:] or rows

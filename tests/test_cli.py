@@ -152,13 +152,22 @@ def test_depth_outputs_stay_in_the_search_range_and_the_cloud_holds_the_pixels_o
     fb = rect.baseline_m * rect.focal_px
     lo, hi = fb / rig_disparity_range(rect), max_depth or fb
     depth = read_depth_png(out / "depth.png")
-    assert np.nanmin(depth) >= lo - 5e-4 and np.nanmax(depth) <= hi + 5e-4
+    dense = read_depth_png(out / "depth_dense.png")
+    for z in (depth, dense):
+        assert np.nanmin(z) >= lo - 5e-4 and np.nanmax(z) <= hi + 5e-4
     if max_depth:
-        assert np.nanmax(depth) > max_depth - 0.1  # the room reaches past it: the cut is what bounds it
+        assert np.nanmax(dense) > max_depth - 0.1  # the room reaches past it: the cut is what bounds it
+    # depth.png: the confident part of depth_dense.png, as confidence.png says.
+    from monobino.io.images import read_image
+
+    conf = read_image(out / "confidence.png")
+    kept = np.isfinite(depth)
+    assert kept.any() and (conf[kept] >= 0.85 - 1e-6).all() and not (np.isfinite(dense) & ~kept & (conf >= 0.86)).any()
+    np.testing.assert_array_equal(depth[kept], dense[kept])
     pts, _ = read_ply(out / "cloud.ply")
     assert len(pts) == np.isfinite(depth).sum()
     np.testing.assert_allclose(pts[:, 2], depth[np.isfinite(depth)], atol=5e-4)
     # The dense disparity (what benchmarks score) is not cut.
     assert np.isfinite(read_pfm(out / "disparity.pfm")).mean() >= np.isfinite(depth).mean()
     # The report gives the error in depth units too.
-    assert "In depth units" in (out / "report.html").read_text() and "AbsRel" in (out / "report.html").read_text()
+    assert "depth units" in (out / "report.html").read_text() and "AbsRel" in (out / "report.html").read_text()

@@ -90,9 +90,9 @@ def test_run_over_a_folder_skips_a_bad_capture_and_writes_an_index(tmp_path, tin
     # Only the measurements, the same as in the full folder.
     assert main(["run", str(root), "--out", str(tmp_path / "depth"), "--method", "msl", "--outputs", "depth"]) == 1
     assert sorted(p.name for p in (tmp_path / "depth" / "c").iterdir()) == [
-        MARKER, "camera_info.yaml", "depth.png", "disparity.pfm", "intrinsics.json", "method.txt", "msl_confidence.png",
-        "msl_depth.png", "rig.yaml"]
-    for name in ("depth.png", "disparity.pfm"):
+        MARKER, "camera_info.yaml", "confidence.png", "depth.png", "depth_dense.png", "disparity.pfm", "intrinsics.json",
+        "method.txt", "msl_confidence.png", "msl_depth.png", "rig.yaml"]
+    for name in ("depth.png", "confidence.png", "depth_dense.png", "disparity.pfm"):
         assert (tmp_path / "depth" / "c" / name).read_bytes() == (tmp_path / "out" / "c" / name).read_bytes()
 
 

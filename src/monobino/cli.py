@@ -3,6 +3,7 @@ rig, view."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -49,7 +50,8 @@ class RunArgs:
     """Use ir.png (on) or ir_off.png (off)."""
     outputs: Literal["all", "depth"] = "all"
     """``all``: the measurements, pictures, point cloud and report.html; ``depth``: only the
-    measurements (disparity.pfm, depth.png, msl_depth.png, msl_confidence.png, rig.yaml), for many frames."""
+    measurements (depth.png, confidence.png, depth_dense.png, disparity.pfm, msl_depth.png, msl_confidence.png,
+    rig.yaml), for many frames."""
     undistort: bool = False
     """Write depth, disparity, the RGB image and the cloud on the RGB camera's undistorted pinhole
     grid (same K, no distortion), so that K alone (intrinsics.json, camera_info.yaml) back-projects
@@ -284,17 +286,19 @@ def cmd_run(args: RunArgs) -> int:
                 _finish_write(writing, single, skip)
             writing = writer.submit(
                 lambda out=out, capture=capture, res=res, seconds=seconds, seen=seen: write_result(
-                    out, capture, res.disparity, res.depth_m, res.msl_depth_m, method, args.projector,
-                    {"pipeline (rectify, structured light, hints, matching)": seconds},
-                    res.msl_confidence(capture.rig), args.outputs, inputs, args.undistort,
+                    out, capture, res, args.projector, args.pipeline.min_confidence,
+                    {"pipeline (rectify, structured light, hints, matching)": seconds}, args.outputs, inputs,
+                    args.undistort,
                     [("RGB pixels the IR camera can see", f"{seen:.1f}%")]))
             writing.folder = folder
             page = "report.html" if args.outputs == "all" else "depth.png"
-            done.append((folder.name, f"{folder.name}/{page}", f"{100 * np.isfinite(res.depth_m).mean():.1f}%"))
+            trusted = 100 * np.isfinite(res.trusted_depth_m(args.pipeline.min_confidence)).mean()
+            done.append((folder.name, f"{folder.name}/{page}", f"{trusted:.1f}%"))
             finished.append(time.perf_counter())
-            print(f"{folder.name}: {method}: {100 * np.isfinite(res.depth_m).mean():.1f}% of pixels with depth "
-                  f"(the IR camera sees {seen:.1f}% of the RGB image), structured light {100 * res.msl.density:.1f}%, "
-                  f"{seconds:.2f} s; writing {out / page}")
+            print(f"{folder.name}: {method}: trusted depth on {trusted:.1f}% of the pixels "
+                  f"({100 * np.isfinite(res.depth_m).mean():.1f}% with any answer; the IR camera sees {seen:.1f}% of "
+                  f"the RGB image), structured light {100 * res.msl.density:.1f}%, {seconds:.2f} s; "
+                  f"writing {out / page}")
         if writing is not None:
             _finish_write(writing, single, skip)
     if single:
@@ -447,17 +451,61 @@ def cmd_demo(args: DemoArgs) -> None:
     def write(res, projector: str) -> None:
         # Every method runs once: its projector-on result is written as ``run`` would, then scored.
         if projector == "on":
-            write_result(args.out / res.method, capture, res.disparity, res.depth_m, res.msl_depth_m, res.method,
-                         msl_confidence=res.msl_confidence(capture.rig))
+            write_result(args.out / res.method, capture, res, min_confidence=config.pipeline.min_confidence)
             bar.update(1)
 
     # A fresh simulation: drop the cached sums, so that every method runs (and writes) once more.
     shutil.rmtree(args.out / "evaluation" / "per_capture", ignore_errors=True)
-    _, md = evaluate_folder(cap_dir, args.out / "evaluation", config, progress=False, on_result=write)
+    evaluate_folder(cap_dir, args.out / "evaluation", config, progress=False, on_result=write)
     bar.close()
-    print(md)
-    print(f"outputs in {args.out}/<method>/ (disparity.pfm, depth.png, cloud.ply, previews); open "
-          f"{args.out}/evaluation/report.html")
+    results = json.loads((args.out / "evaluation" / "results.json").read_text())
+    print(demo_summary(results, tuple(config.methods)))
+    print(f"outputs in {args.out}/<method>/ (depth.png, confidence.png, cloud.ply, report.html, ...); tables in "
+          f"{args.out}/evaluation/results.md; open {args.out}/evaluation/report.html")
+
+
+def demo_summary(results: dict, methods: tuple[str, ...]) -> str:
+    """The demo's printout from an evaluation's ``results.json``: one compact table, three lines on the
+    default and the best method, and a legend of the column names."""
+    from monobino.evaluation.tables import method_label
+    from monobino.io.report import fmt, fmt_mm
+    from monobino.pipeline import DEFAULT_METHOD
+
+    metrics, trust, t = results["metrics"]["all"], results.get("trust", {}), results.get("min_confidence", 0)
+    labels = [method_label(m) for m in methods]
+    width = max(len(m) for m in labels) + 10
+    head = (f"{'method':{width}s} {'Bad2 on':>8s} {'Bad2 off':>8s} {'trusted on':>10s} {'its Bad2':>8s} "
+            f"{'its MAE mm':>10s} {'trusted off':>11s} {'its Bad2':>8s} {'AUSE on':>7s}")
+    lines = [head]
+    for m in labels:
+        on, off = metrics.get(m, {}).get("on", {}), metrics.get(m, {}).get("off", {})
+        ton, toff = trust.get(m, {}).get("on", {}), trust.get(m, {}).get("off", {})
+        name = f"{m} (default)" if m == DEFAULT_METHOD else m
+        lines.append(f"{name:{width}s} {fmt(on.get('bad_2'), True):>8s} {fmt(off.get('bad_2'), True):>8s} "
+                     f"{fmt(ton.get('trusted_density'), True):>10s} {fmt(ton.get('trusted_bad_2'), True):>8s} "
+                     f"{fmt_mm(ton.get('depth', {}).get('mae_mm', float('nan'))):>10s} "
+                     f"{fmt(toff.get('trusted_density'), True):>11s} {fmt(toff.get('trusted_bad_2'), True):>8s} "
+                     f"{fmt(ton.get('ause'), True):>7s}")
+    dense = [m for m in labels if m != "msl" and metrics.get(m, {}).get("on")]
+    best = min(dense, key=lambda m: metrics[m]["on"]["bad_2"]) if dense else None
+    d_on, d_t = metrics.get(DEFAULT_METHOD, {}).get("on", {}), trust.get(DEFAULT_METHOD, {}).get("on", {})
+    lines += ["",
+              f"default: {DEFAULT_METHOD}: with the projector on, trusted depth on {fmt(d_t.get('trusted_density'), True)}% "
+              f"of the pixels, {fmt(d_t.get('trusted_bad_2'), True)}% of them off by > 2 px, mean error "
+              f"{fmt_mm(d_t.get('depth', {}).get('mae_mm', float('nan')))} mm; every answer: Bad2 "
+              f"{fmt(d_on.get('bad_2'), True)}%.",
+              f"best on this scene (Bad2 of every answer, projector on): {best} "
+              f"({fmt(metrics[best]['on']['bad_2'], True)}%)." if best else "best on this scene: none scored.",
+              f"projector off (plain stereo): the default keeps {fmt(trust.get(DEFAULT_METHOD, {}).get('off', {}).get('trusted_density'), True)}% "
+              f"of the pixels, Bad2 {fmt(trust.get(DEFAULT_METHOD, {}).get('off', {}).get('trusted_bad_2'), True)}% of them.",
+              "",
+              "legend: Bad2 = % of the ground-truth pixels off by more than 2 px of disparity, every answer scored "
+              "(a missing one counts as bad); on / off = projector on / off; trusted = % of the pixels depth.png keeps "
+              f"(confidence >= {t:g}), its Bad2 and its MAE (mean depth error, mm) are over those pixels; AUSE = how "
+              "far the confidence's ranking of the pixels is from the ideal, percentage points (lower is better); "
+              "msl = structured light alone, scored on the pixels it reports. The paper's full Table 2 (EPE, Bad0.5/1/2, "
+              "pixels without a hint) and Table 1 are in results.md."]
+    return "\n".join(lines)
 
 
 def cmd_train(args: TrainArgs) -> None:

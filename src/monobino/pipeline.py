@@ -21,6 +21,8 @@ from monobino.reproject import (MIN_DEPTH_M, depth_to_disparity, disparity_range
                                 sample_hints, sample_ir_at_rgb)
 from monobino.rig import Rectification, Rig, rectification
 from monobino.stereo import GuidedSGMConfig, SGBMConfig, guided_sgm_disparity, sgbm_disparity
+from monobino.stereo.confidence import (ConfidenceModel, confidence_features, disparity_confidence, load_confidence_model,
+                                        method_family)
 from monobino.stereo.fill import FILL_SUFFIX, fill_holes
 from monobino.stereo.start import msl_guided_sgm_disparity, network_start
 from monobino.structured_light import MSLConfig, MSLResult, msl_depth, prepare_reference
@@ -100,6 +102,11 @@ class PipelineConfig:
     max_depth_m: float = 0.0
     """Farthest depth a depth output (depth.png, the cloud) holds, metres; 0 = the depth of a
     one-pixel disparity (f·B / 1 px), the least a matcher resolves. The disparity map is not cut."""
+    min_confidence: float = 0.85
+    """``depth.png`` and the cloud keep the pixels whose confidence (the estimated chance of lying
+    within 2 px of the truth, :mod:`monobino.stereo.confidence`) is at least this; 0 keeps every
+    answer (``depth_dense.png`` always does). 0.85: on the 20 simulated test rooms the default keeps
+    76% of the pixels with the projector on, 1.8% of them off by more than 2 px (16% and 5.3% off)."""
     device: str = "auto"
     """Where networks run: ``auto`` (CUDA if available), ``cpu`` or ``cuda``."""
     precision: Literal["auto", "fp32", "bf16"] = "auto"
@@ -112,19 +119,34 @@ class DepthResult:
     """One method's output for one capture, aligned with the original RGB image.
 
     ``disparity``: (H, W) float32, pixels of the rectified pair, NaN = none (the dense answer, what
-    benchmarks score); ``depth_m``: (H, W) float32 z-depth in the RGB frame, metres, NaN = none or
-    outside the depth range (:attr:`DepthStream.depth_range_m`); ``msl_depth_m``: structured-light depth
-    moved into the RGB frame (``Z'_m``); ``hints``: the sparse hint disparity offered to guided methods
-    (rectified grid); ``msl``: the raw structured-light result in the IR frame.
+    benchmarks score); ``measured``: (H, W) bool, where the method answered before filling;
+    ``confidence``: (H, W) float32 in [0, 1], each pixel's estimated chance of lying within 2 px of
+    the truth (:func:`monobino.stereo.confidence.disparity_confidence`), 0 = no answer;
+    ``depth_m``: (H, W) float32 z-depth in the RGB frame, metres, NaN = none or outside the depth
+    range (:attr:`DepthStream.depth_range_m`), every answer (:meth:`trusted_depth_m`: the trusted ones);
+    ``msl_depth_m``: structured-light depth moved into the RGB frame (``Z'_m``); ``msl_disparity``:
+    its disparity ``d'_m`` there, pixels; ``hints``: the sparse hint disparity offered to guided
+    methods (rectified grid); ``msl``: the raw structured-light result in the IR frame.
     """
 
     method: str
     disparity: np.ndarray
+    measured: np.ndarray
+    confidence: np.ndarray
     depth_m: np.ndarray
     msl_depth_m: np.ndarray
+    msl_disparity: np.ndarray
     hints: np.ndarray
     msl: MSLResult
     rectification: Rectification
+
+    def trusted_depth_m(self, min_confidence: float) -> np.ndarray:
+        """(H, W) float32 :attr:`depth_m` where :attr:`confidence` is at least ``min_confidence``, NaN elsewhere."""
+        return np.where(self.confidence >= min_confidence, self.depth_m, np.nan).astype(np.float32)
+
+    def trusted_disparity(self, min_confidence: float) -> np.ndarray:
+        """(H, W) float32 :attr:`disparity` where :attr:`confidence` is at least ``min_confidence``, NaN elsewhere."""
+        return np.where(self.confidence >= min_confidence, self.disparity, np.nan).astype(np.float32)
 
     def msl_confidence(self, rig: Rig) -> np.ndarray:
         """(H, W) float32 structured-light confidence (:attr:`MSLResult.confidence`) where
@@ -182,12 +204,12 @@ def msl_guide(msl: MSLResult, rig: Rig, rect: Rectification) -> np.ndarray | Non
 
 def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.ndarray, num_disparities: int,
                     config: PipelineConfig = PipelineConfig(), dense_hints: np.ndarray | None = None,
-                    guide: np.ndarray | None = None) -> np.ndarray:
-    """Run a stereo matcher (not ``msl``) on a rectified pair.
+                    guide: np.ndarray | None = None, info: dict | None = None) -> np.ndarray:
+    """Run a stereo matcher on a rectified pair.
 
     Args:
-        method: ``sgbm``, ``guided-sgm``, ``msl+guided-sgm`` (each with or without ``+fill``), a bundled
-            network or a checkpoint path.
+        method: ``msl`` (``dense_hints`` itself), ``sgbm``, ``guided-sgm``, ``msl+guided-sgm`` (each with
+            or without ``+fill``), a bundled network or a checkpoint path.
         left: (H, W, 3) float32 in [0, 1], rectified left (RGB) image.
         right: (H, W) float32 in [0, 1], rectified right (IR) image.
         hints: (H, W) float32 sparse hint disparity, pixels, NaN = none; unguided methods ignore it.
@@ -197,13 +219,19 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
             ``msl+guided-sgm`` and networks that start from a classical estimate; None: projector off.
         guide: (H, W) float32 disparity that guides ``msl+guided-sgm``'s SGM beyond ``dense_hints``
             (:func:`msl_guide`), and so the start of a network that starts from it; None: none.
+        info: a dict the matcher adds what it knows beyond the disparity to: ``cost_margin``
+            ((H, W) float32, :func:`monobino.stereo.sgm.guided_sgm_disparity`) from the SGM methods.
 
     Returns:
         (H, W) float32 disparity, pixels, NaN = none.
     """
     if method.endswith(FILL_SUFFIX):
         return fill_holes(match_rectified(method.removesuffix(FILL_SUFFIX), left, right, hints, num_disparities, config,
-                                          dense_hints, guide))
+                                          dense_hints, guide, info))
+    if method == "msl":
+        if dense_hints is None:
+            return np.full(right.shape, np.nan, np.float32)
+        return dense_hints
     grey = rgb_to_grey(left)
     if is_network(method):
         from monobino.stereo.networks import network_disparity
@@ -219,11 +247,41 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
     if method == "sgbm":
         return sgbm_disparity(grey, right, num_disparities, config.sgbm)
     if method == "guided-sgm":
-        return guided_sgm_disparity(grey, right, num_disparities, hints, config.sgm)
-    if method == "msl+guided-sgm":
-        return msl_guided_sgm_disparity(grey, right, num_disparities, dense_hints, hints, config.sgm, guide=guide,
-                                        dot_repair_px=config.dot_repair_px)
+        disp, margin = guided_sgm_disparity(grey, right, num_disparities, hints, config.sgm, return_margin=True)
+    elif method == "msl+guided-sgm":
+        disp, margin = msl_guided_sgm_disparity(grey, right, num_disparities, dense_hints, hints, config.sgm,
+                                                guide=guide, dot_repair_px=config.dot_repair_px, return_margin=True)
+    else:
+        raise MonobinoError(f"--method: '{method}' is not a stereo matcher")
+    if info is not None:
+        info["cost_margin"] = margin
+    return disp
     raise MonobinoError(f"--method: '{method}' is not a stereo matcher")
+
+
+def match_measured(method: str, left: np.ndarray, right: np.ndarray, hints: np.ndarray, num_disparities: int,
+                   config: PipelineConfig = PipelineConfig(), dense_hints: np.ndarray | None = None,
+                   guide: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """:func:`match_rectified` with what the confidence needs: the disparity, where the matcher itself
+    answered (before any filling; a network answers everywhere) and SGM's cost margin (None for
+    the other matchers). Arguments as :func:`match_rectified`."""
+    info: dict = {}
+    raw = match_rectified(method.removesuffix(FILL_SUFFIX), left, right, hints, num_disparities, config, dense_hints,
+                          guide, info)
+    measured = np.isfinite(raw)
+    return (fill_holes(raw) if method.endswith(FILL_SUFFIX) else raw), measured, info.get("cost_margin")
+
+
+def rectified_confidence(method: str, disparity: np.ndarray, measured: np.ndarray, left: np.ndarray,
+                         dense_hints: np.ndarray | None = None, msl_margin: np.ndarray | None = None,
+                         cost_margin: np.ndarray | None = None, model: ConfidenceModel | None = None) -> np.ndarray:
+    """(H, W) float32 in [0, 1], the confidence of a :func:`match_measured` answer on a rectified pair
+    (:func:`monobino.stereo.confidence.disparity_confidence`), in the 256 levels of ``confidence.png``.
+    ``left``: (H, W, 3) the rectified left image; ``msl_margin``: the structured light's uniqueness
+    margin where ``dense_hints`` has a disparity (None: 1)."""
+    conf = disparity_confidence(method, disparity, measured, dense_hints, msl_margin, rgb_to_grey(left), cost_margin,
+                                model)
+    return np.rint(conf * 255) / np.float32(255)
 
 
 class DepthStream:
@@ -241,15 +299,20 @@ class DepthStream:
         reference: (H, W) float32 in [0, 1], its reference image.
         method: one of :data:`METHODS` or a network checkpoint path.
         config: settings.
+        confidence_model: the confidence's weights; None: the bundled ones
+            (:func:`monobino.stereo.confidence.load_confidence_model`).
     """
 
     def __init__(self, rig: Rig, reference: np.ndarray, method: str = DEFAULT_METHOD,
-                 config: PipelineConfig = PipelineConfig()):
+                 config: PipelineConfig = PipelineConfig(), confidence_model: ConfidenceModel | None = None):
         check_method(method)
         check_image(reference, "H W", name="reference")
         w, h = rig.ir.size
         check_same_size((h, w), reference.shape, "the IR camera (rig)", "reference")
         self.rig, self.reference, self.method, self.config = rig, reference, method, config
+        if not 0 <= config.min_confidence <= 1:
+            raise MonobinoError(f"--pipeline.min-confidence: must be in [0, 1], got {config.min_confidence}")
+        self.confidence_model = confidence_model or load_confidence_model()
         self.rect = rectification(rig)
         self.num_disparities = rig_disparity_range(self.rect, config.min_depth_m)
         if config.max_depth_m < 0 or not np.isfinite(config.max_depth_m):
@@ -266,6 +329,11 @@ class DepthStream:
             model = _network(base, config.device)[0]
             self.uses_guide = getattr(model.config, "start", "zero") == "classical"
         self.timings: dict[str, float] = {}
+        self.record_features = False
+        """Keep the last frame's confidence features in :attr:`last_features` (``features, source,
+        disparity`` on the rectified grid, :func:`monobino.stereo.confidence.confidence_features`),
+        for fitting the confidence."""
+        self.last_features: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def process(self, rgb: np.ndarray, ir: np.ndarray, msl: MSLResult | None = None,
                 hints: np.ndarray | None = None) -> DepthResult:
@@ -301,30 +369,37 @@ class DepthStream:
         if hints is None:
             hints = sample_hints(hint_dense, cfg.hint_fraction, cfg.hint_seed, cfg.hint_grid)
         lap("reprojection and hints")
-        if self.method == "msl":
-            disp_rect = hint_dense
-        else:
-            left, right = rect.rectify_rgb(rgb), rect.rectify_ir(ir)
-            lap("rectify")
-            guide = msl_guide(msl, rig, rect) if self.uses_guide else None
-            disp_rect = rect.drop_unseen(
-                match_rectified(self.method, left, right, hints, self.num_disparities, cfg, hint_dense, guide))
-            lap("matcher")
+        left, right = rect.rectify_rgb(rgb), rect.rectify_ir(ir)
+        lap("rectify")
+        guide = msl_guide(msl, rig, rect) if self.uses_guide else None
+        filled = self.method.endswith(FILL_SUFFIX)
+        raw, measured, cost_margin = match_measured(self.method, left, right, hints, self.num_disparities, cfg,
+                                                    hint_dense, guide)
+        disp_rect = rect.drop_unseen(raw)
+        measured &= np.isfinite(disp_rect)
+        lap("matcher")
         depth_rect = disparity_to_depth(disp_rect, rect.baseline_m, rect.focal_px)
         depth_m = rect.depth_to_original_rgb(depth_rect)
         lo, hi = self.depth_range_m
         depth_m[~((depth_m >= lo) & (depth_m <= hi))] = np.nan
-        result = DepthResult(
-            method=self.method,
-            disparity=rect.to_original_rgb(disp_rect),
-            depth_m=depth_m,
-            msl_depth_m=rect.depth_to_original_rgb(z_rect),
-            hints=hints,
-            msl=msl,
-            rectification=rect,
-        )
+        disparity = rect.to_original_rgb(disp_rect)
+        msl_depth_m = rect.depth_to_original_rgb(z_rect)
+        msl_disparity = rect.to_original_rgb(hint_dense)
         lap("back to the RGB image")
-        return result
+        # The confidence is found on the rectified grid, whose rows the fill followed.
+        msl_margin = rect.rectify_rgb_map(sample_ir_at_rgb(msl.confidence, msl_depth_m, rig))
+        feats, source = confidence_features(disp_rect, measured, hint_dense, msl_margin, rgb_to_grey(left), cost_margin)
+        if self.record_features:
+            self.last_features = (feats, source, disp_rect)
+        conf_rect = self.confidence_model.probability(method_family(self.method), feats, source)
+        confidence = np.nan_to_num(rect.to_original_rgb(conf_rect), nan=0.0)
+        confidence[~np.isfinite(depth_m)] = 0.0
+        confidence = np.rint(confidence * 255) / np.float32(255)  # the 256 levels of confidence.png
+        measured = rect.to_original_rgb(measured.astype(np.float32)) > 0.5
+        lap("confidence")
+        return DepthResult(method=self.method, disparity=disparity, measured=measured, confidence=confidence,
+                           depth_m=depth_m, msl_depth_m=msl_depth_m, msl_disparity=msl_disparity, hints=hints,
+                           msl=msl, rectification=rect)
 
 
 def run_pipeline(capture: Capture, method: str = DEFAULT_METHOD, config: PipelineConfig = PipelineConfig(),

@@ -19,12 +19,12 @@ from monobino.errors import MonobinoError
 from monobino.evaluation.metrics import MetricSums
 from monobino.evaluation.tables import (CONDITIONS, DEPTH_EDGES, cached_sums, depth_binned_sums, markdown_table,
                                         markdown_table1, method_key, method_label, pool_by_depth, pool_sums,
-                                        pool_table1, subset_sums)
+                                        pool_table1, pool_trust, subset_sums, trust_sections, trust_sums)
 from monobino.io.capture import Capture, find_captures, read_capture
 from monobino.io.images import write_image
 from monobino.io.preview import error_map
 from monobino.io.report import link_if_exists, write_evaluation_report
-from monobino.pipeline import NETWORK_METHODS, DepthResult, PipelineConfig, check_method, is_network, run_pipeline
+from monobino.pipeline import DEFAULT_METHOD, NETWORK_METHODS, DepthResult, PipelineConfig, check_method, is_network, run_pipeline
 from monobino.reproject import sample_hints
 from monobino.rig import rectification
 
@@ -56,7 +56,7 @@ class EvaluationConfig:
                 "table1_gt_fraction": self.table1_gt_fraction, "num_disparities": self.num_disparities}
 
 
-def _missing_mode(method: str) -> str:
+def missing_mode(method: str) -> str:
     # Structured light is a sparse sensor: judged on the pixels it reports, with its density.
     return "skip" if method == "msl" else "count"
 
@@ -89,9 +89,12 @@ def evaluate_capture(capture: Capture, config: EvaluationConfig, maps_dir: Path 
                 on_result(res, cond)
             if cond == "on":
                 out.setdefault("by_depth", {})[method_label(method)] = depth_binned_sums(
-                    res.disparity, gt, capture.gt.depth_m, _missing_mode(method))
+                    res.disparity, gt, capture.gt.depth_m, missing_mode(method))
             no_hint = ~np.isfinite(res.rectification.to_original_rgb(res.hints))
-            out[cond][method_label(method)] = subset_sums(res.disparity, gt, no_hint, _missing_mode(method))
+            out[cond][method_label(method)] = subset_sums(res.disparity, gt, no_hint, missing_mode(method))
+            out.setdefault("trust", {}).setdefault(cond, {})[method_label(method)] = trust_sums(
+                res.disparity, res.measured, res.confidence, gt, config.pipeline.min_confidence, res.depth_m,
+                capture.gt.depth_m)
             if maps_dir is not None:
                 write_image(maps_dir / f"{capture.name}_{method_label(method)}_projector-{cond}.png",
                             error_map(res.disparity, gt))
@@ -131,18 +134,21 @@ def evaluate_folder(root: Path, out_dir: Path, config: EvaluationConfig = Evalua
     pooled = pool_sums(records)
     labels = tuple(method_label(m) for m in config.methods)
     table1 = pool_table1(records)
+    trust = pool_trust(records, config.pipeline.min_confidence)
     md = (
         f"Evaluated {len(folders)} captures under {root}. Disparity metrics pooled over pixels; "
         "missing predictions of dense methods count as 0 px (bad at every threshold); msl is scored on the "
         "pixels it reports, with its density.\n\n"
         "Table 2, all ground-truth pixels:\n\n" + markdown_table(pooled, "all", labels) + "\n\n"
         "Pixels without a hint:\n\n" + markdown_table(pooled, "no_hint", labels) + "\n"
+        + trust_sections(trust, labels, config.pipeline.min_confidence)
     )
     if table1:
         md += ("\nTable 1, networks with the passive (ir_off) or speckled (ir) right image; guided networks get "
                f"{100 * config.table1_gt_fraction:g}% of the GT pixels as hints:\n\n" + markdown_table1(table1) + "\n")
     atomic_write_text(Path(out_dir) / "results.json", json.dumps(
-        {"captures": [f.name for f in folders], "metrics": pooled, "table1": table1}, indent=2))
+        {"captures": [f.name for f in folders], "metrics": pooled, "table1": table1,
+         "min_confidence": config.pipeline.min_confidence, "trust": trust}, indent=2))
     atomic_write_text(Path(out_dir) / "results.md", md)
     names = [f.name for f in folders]
     write_evaluation_report(
@@ -151,5 +157,5 @@ def evaluate_folder(root: Path, out_dir: Path, config: EvaluationConfig = Evalua
         "count as 0 px, structured light (msl) is scored on the pixels it reports.",
         pooled, labels, CONDITIONS, [(n, pool_sums([r])) for n, r in zip(names, records)],
         lambda n, m, c: link_if_exists(out_dir, f"error_maps/{n}_{m}_projector-{c}.png"), table1,
-        pool_by_depth(records), DEPTH_EDGES)
+        pool_by_depth(records), DEPTH_EDGES, trust, config.pipeline.min_confidence, DEFAULT_METHOD)
     return pooled, md

@@ -146,19 +146,141 @@ def depth_metrics(pred_m: np.ndarray, gt_m: np.ndarray) -> DepthMetrics:
     >>> round(m.abs_rel, 3), round(m.mae_mm, 1), round(m.off_5pct, 1), round(m.density, 1)
     (0.05, 100.0, 50.0, 66.7)
     """
-    if pred_m.shape != gt_m.shape:
-        raise ValueError(f"pred {pred_m.shape} and gt {gt_m.shape} differ in shape")
-    has_gt = np.isfinite(gt_m) & (gt_m > 0)
-    ok = has_gt & np.isfinite(pred_m) & (pred_m > 0)
-    p, g = pred_m[ok].astype(np.float64), gt_m[ok].astype(np.float64)
-    n = int(ok.sum())
+    s = DepthSums()
+    s.add(pred_m, gt_m)
+    return s.result()
+
+
+@dataclass
+class DepthSums:
+    """Running sums of :class:`DepthMetrics`, so they pool over pixels of many images."""
+
+    abs_rel: float = 0.0
+    abs_err_m: float = 0.0
+    sq_err_m2: float = 0.0
+    n_delta: int = 0
+    n_off: tuple[int, int, int] = (0, 0, 0)
+    n: int = 0
+    n_gt: int = 0
+
+    def add(self, pred_m: np.ndarray, gt_m: np.ndarray, mask: np.ndarray | None = None) -> None:
+        """Accumulate one image (arguments as :func:`depth_metrics`; ``mask``: only these pixels)."""
+        if pred_m.shape != gt_m.shape:
+            raise ValueError(f"pred {pred_m.shape} and gt {gt_m.shape} differ in shape")
+        has_gt = np.isfinite(gt_m) & (gt_m > 0)
+        if mask is not None:
+            has_gt &= mask
+        ok = has_gt & np.isfinite(pred_m) & (pred_m > 0)
+        p, g = pred_m[ok].astype(np.float64), gt_m[ok].astype(np.float64)
+        rel = np.abs(p - g) / g
+        self.abs_rel += float(rel.sum())
+        self.abs_err_m += float(np.abs(p - g).sum())
+        self.sq_err_m2 += float(((p - g) ** 2).sum())
+        self.n_delta += int((np.maximum(p / g, g / p) < 1.25).sum()) if len(p) else 0
+        self.n_off = tuple(a + int((rel > t).sum()) for a, t in zip(self.n_off, (0.02, 0.05, 0.10)))
+        self.n += int(ok.sum())
+        self.n_gt += int(has_gt.sum())
+
+    def to_dict(self) -> dict:
+        """Plain JSON-ready sums."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    def merge(self, sums: dict) -> None:
+        """Add sums written by :meth:`to_dict`."""
+        for k, v in sums.items():
+            cur = getattr(self, k)
+            setattr(self, k, tuple(a + b for a, b in zip(cur, v)) if isinstance(cur, tuple) else cur + v)
+
+    def result(self) -> DepthMetrics:
+        if self.n == 0:
+            nan = float("nan")
+            return DepthMetrics(nan, nan, nan, nan, nan, nan, nan, 0.0, 0)
+        n = self.n
+        return DepthMetrics(
+            abs_rel=self.abs_rel / n, mae_mm=1000 * self.abs_err_m / n, rmse_mm=1000 * float(np.sqrt(self.sq_err_m2 / n)),
+            delta_1_25=100 * self.n_delta / n, off_2pct=100 * self.n_off[0] / n, off_5pct=100 * self.n_off[1] / n,
+            off_10pct=100 * self.n_off[2] / n, density=100 * n / max(self.n_gt, 1), n_pixels=n)
+
+CONFIDENCE_LEVELS = 256
+"""Confidences are pooled in 256 levels, those of ``confidence.png`` (level = round(255 × confidence))."""
+SPARSIFICATION_STEPS = tuple(k / 100 for k in range(10, 101, 5))
+"""The shares of the most confident pixels a sparsification curve is measured at (10 … 100%)."""
+
+
+def confidence_histogram(pred: np.ndarray, gt: np.ndarray, confidence: np.ndarray,
+                         threshold: float = 2.0) -> np.ndarray:
+    """Good and bad pixels per confidence level: what sparsification curves and trusted-pixel scores
+    pool over images.
+
+    Args:
+        pred: (H, W) float disparity, pixels, NaN = none (a bad pixel at confidence 0).
+        gt: (H, W) float disparity, pixels, NaN or inf = unknown (left out).
+        confidence: (H, W) float in [0, 1].
+        threshold: a pixel off by more than this, pixels, is bad.
+
+    Returns:
+        (CONFIDENCE_LEVELS, 2) int64: per level, the good and the bad ground-truth pixels.
+    """
+    g = np.isfinite(gt)
+    err = np.abs(pred[g] - gt[g])
+    bad = ~(err <= threshold)
+    conf = np.where(np.isfinite(pred[g]), np.nan_to_num(confidence[g], nan=0.0), 0.0)
+    level = np.clip(np.rint(conf * (CONFIDENCE_LEVELS - 1)), 0, CONFIDENCE_LEVELS - 1).astype(np.int64)
+    hist = np.zeros((CONFIDENCE_LEVELS, 2), np.int64)
+    np.add.at(hist, (level, bad.astype(np.int64)), 1)
+    return hist
+
+
+@dataclass(frozen=True)
+class Sparsification:
+    """A sparsification curve: ``bad[i]`` is the % of bad pixels among the ``steps[i]`` most confident
+    ones (pixels of one confidence level taken pro rata), ``oracle[i]`` the same with the pixels
+    ranked by their true error; ``ause``: the mean gap between the two, percentage points (0 = the
+    confidence ranks pixels as well as their errors)."""
+
+    steps: tuple[float, ...]
+    bad: tuple[float, ...]
+    oracle: tuple[float, ...]
+    ause: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def sparsification(hist: np.ndarray, steps: tuple[float, ...] = SPARSIFICATION_STEPS) -> Sparsification:
+    """The sparsification curve of a :func:`confidence_histogram`.
+
+    >>> hist = np.zeros((256, 2), int); hist[255] = (90, 0); hist[0] = (0, 10)   # the 10 bad pixels least confident
+    >>> s = sparsification(hist, (0.5, 1.0)); s.bad, s.oracle, s.ause
+    ((0.0, 10.0), (0.0, 10.0), 0.0)
+    """
+    hist = np.asarray(hist, np.float64)[::-1]  # most confident first
+    n = hist.sum()
     if n == 0:
         nan = float("nan")
-        return DepthMetrics(nan, nan, nan, nan, nan, nan, nan, 0.0, 0)
-    rel = np.abs(p - g) / g
-    ratio = np.maximum(p / g, g / p)
-    return DepthMetrics(
-        abs_rel=float(rel.mean()), mae_mm=float(1000 * np.abs(p - g).mean()),
-        rmse_mm=float(1000 * np.sqrt(((p - g) ** 2).mean())), delta_1_25=float(100 * (ratio < 1.25).mean()),
-        off_2pct=float(100 * (rel > 0.02).mean()), off_5pct=float(100 * (rel > 0.05).mean()),
-        off_10pct=float(100 * (rel > 0.10).mean()), density=float(100 * n / max(int(has_gt.sum()), 1)), n_pixels=n)
+        return Sparsification(tuple(steps), (nan,) * len(steps), (nan,) * len(steps), nan)
+    count = hist.sum(1)
+    cum_n = np.concatenate([[0.0], np.cumsum(count)])
+    cum_bad = np.concatenate([[0.0], np.cumsum(hist[:, 1])])
+    n_good = hist[:, 0].sum()
+    bad, oracle = [], []
+    for k in steps:
+        m = k * n
+        i = int(np.searchsorted(cum_n, m, side="left")) - 1  # the level where the first m pixels end
+        i = min(max(i, 0), len(count) - 1)
+        part = (m - cum_n[i]) / count[i] if count[i] else 0.0
+        bad.append(100 * (cum_bad[i] + part * hist[i, 1]) / m)
+        oracle.append(100 * max(m - n_good, 0.0) / m)
+    ause = float(np.mean(np.subtract(bad, oracle)))
+    return Sparsification(tuple(steps), tuple(float(b) for b in bad), tuple(float(o) for o in oracle), ause)
+
+
+def trusted_scores(hist: np.ndarray, min_confidence: float) -> tuple[float, float]:
+    """(density %, bad %) of the pixels with a confidence level of at least ``min_confidence``
+    (as ``depth.png`` keeps them), from a :func:`confidence_histogram`."""
+    hist = np.asarray(hist, np.float64)
+    first = int(np.ceil(min_confidence * (CONFIDENCE_LEVELS - 1) - 1e-9))
+    kept = hist[first:]
+    n = hist.sum()
+    k = kept.sum()
+    return (100 * k / n if n else float("nan"), 100 * kept[:, 1].sum() / k if k else float("nan"))

@@ -11,16 +11,27 @@ from tqdm import tqdm
 
 from monobino.atomic import atomic_write_text
 from monobino.datasets.base import StereoDataset, StereoSample
-from monobino.evaluation.evaluate import EvaluationConfig
-from monobino.evaluation.tables import CONDITIONS, cached_sums, markdown_table, method_label, pool_sums, subset_sums
+from monobino.evaluation.evaluate import EvaluationConfig, missing_mode
+from monobino.evaluation.tables import (CONDITIONS, cached_sums, markdown_table, method_label, pool_sums, pool_trust,
+                                        subset_sums, trust_sections, trust_sums)
 from monobino.io.images import rgb_to_grey, write_image
 from monobino.io.preview import error_map
 from monobino.io.report import link_if_exists, write_evaluation_report
-from monobino.pipeline import check_method, match_rectified
+from monobino.pipeline import DEFAULT_METHOD, check_method, match_measured, rectified_confidence
 from monobino.reproject import degrade_like_msl, disparity_range, sample_hints
 from monobino.simulate.modified_right import ModifyConfig, modify_right
 
 CONDITION_NAMES = {"on": "modified", "off": "passive"}
+
+
+def _depths(disparity: np.ndarray, gt: np.ndarray, calibration) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The answer's and the true depth, metres, where the dataset gives its geometry (else None, None)."""
+    if calibration is None:
+        return None, None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return tuple(np.where(d + calibration.doffs_px > 0,
+                              calibration.baseline_m * calibration.focal_px / (d + calibration.doffs_px), np.nan)
+                     for d in (disparity, gt))
 
 
 def evaluate_sample(sample: StereoSample, config: EvaluationConfig, seed: int, modify: ModifyConfig = ModifyConfig(),
@@ -42,13 +53,15 @@ def evaluate_sample(sample: StereoSample, config: EvaluationConfig, seed: int, m
         out[cond] = {}
         no_hint = ~np.isfinite(cond_hints)
         for method in config.methods:
-            if method == "msl":
-                disp, missing = cond_dense, "skip"
-            else:
-                disp = match_rectified(method, sample.left, right, cond_hints, nd, config.pipeline,
-                                       cond_dense if cond == "on" else None)
-                missing = "count"
-            out[cond][method_label(method)] = subset_sums(disp, gt, no_hint, missing)
+            dense_in = cond_dense if cond == "on" else None
+            disp, measured, margin = match_measured(method, sample.left, right, cond_hints, nd, config.pipeline,
+                                                    dense_in)
+            confidence = rectified_confidence(method, disp, measured, sample.left, dense_in, cost_margin=margin)
+            missing = missing_mode(method)
+            label = method_label(method)
+            out[cond][label] = subset_sums(disp, gt, no_hint, missing)
+            out.setdefault("trust", {}).setdefault(cond, {})[label] = trust_sums(
+                disp, measured, confidence, gt, config.pipeline.min_confidence, *_depths(disp, gt, sample.calibration))
             if maps_dir is not None:
                 write_image(maps_dir / f"{sample.name}_{method_label(method)}_{CONDITION_NAMES[cond]}.png",
                             error_map(disp, gt))
@@ -80,18 +93,23 @@ def evaluate_dataset(dataset: StereoDataset, out_dir: Path, config: EvaluationCo
             names.append(f.name)
     pooled = pool_sums(records)
     labels = tuple(method_label(m) for m in config.methods)
+    trust = pool_trust(records, config.pipeline.min_confidence)
     md = (f"Evaluated {len(names)} pairs of {dataset.kind} under {dataset.root}. Columns 'on' = modified (speckles "
           f"added to the right image; hints: {100 * config.pipeline.hint_fraction:g}% of the GT degraded like "
           "structured light, whose dense version is the 'msl' row), 'off' = the passive pair as it is. Pooled over "
           "pixels; missing predictions count as 0 px.\n\n"
           + markdown_table(pooled, "all", labels) + "\n\nPixels without a hint:\n\n"
-          + markdown_table(pooled, "no_hint", labels) + "\n")
-    atomic_write_text(out_dir / "results.json", json.dumps({"samples": names, "metrics": pooled}, indent=2))
+          + markdown_table(pooled, "no_hint", labels) + "\n"
+          + trust_sections(trust, labels, config.pipeline.min_confidence))
+    atomic_write_text(out_dir / "results.json", json.dumps({"samples": names, "metrics": pooled,
+                                                            "min_confidence": config.pipeline.min_confidence,
+                                                            "trust": trust}, indent=2))
     atomic_write_text(out_dir / "results.md", md)
     write_evaluation_report(
         out_dir / "report.html", f"monobino evaluation: {dataset.kind} under {dataset.root}",
         f"{len(names)} pairs; 'on' = speckle-modified right image with hints from degraded GT, 'off' = the passive "
         "pair; pooled over pixels, missing predictions count as 0 px.",
         pooled, labels, CONDITIONS, [(n, pool_sums([r])) for n, r in zip(names, records)],
-        lambda n, m, c: link_if_exists(out_dir, f"error_maps/{n}_{m}_{CONDITION_NAMES[c]}.png"))
+        lambda n, m, c: link_if_exists(out_dir, f"error_maps/{n}_{m}_{CONDITION_NAMES[c]}.png"),
+        trust=trust, min_confidence=config.pipeline.min_confidence, default=DEFAULT_METHOD)
     return pooled, md

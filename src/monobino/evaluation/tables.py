@@ -11,8 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from monobino.atomic import atomic_write_text
-from monobino.evaluation.metrics import MetricSums
-from monobino.io.report import fmt
+from monobino.evaluation.metrics import (DepthSums, MetricSums, confidence_histogram, sparsification,
+                                         trusted_scores)
+from monobino.io.report import fmt, fmt_mm
 from monobino.pipeline import MODELS_DIR, NETWORK_METHODS
 
 CONDITIONS = ("on", "off")
@@ -130,3 +131,133 @@ def markdown_table1(table1: dict) -> str:
         p, s = rights.get("passive", {}), rights.get("speckled", {})
         lines.append(f"| {m} | {fmt(p.get('epe'))} | {fmt(s.get('epe'))} | {fmt(p.get('bad_2'), True)} | {fmt(s.get('bad_2'), True)} |")
     return "\n".join(lines)
+
+
+def _sparse_hist(hist: np.ndarray) -> list[list[int]]:
+    return [[int(i), int(g), int(b)] for i, (g, b) in enumerate(hist) if g or b]
+
+
+def _dense_hist(rows: list[list[int]]) -> np.ndarray:
+    hist = np.zeros((256, 2), np.int64)
+    for i, g, b in rows:
+        hist[i] += (g, b)
+    return hist
+
+
+def trust_sums(disparity: np.ndarray, measured: np.ndarray, confidence: np.ndarray, gt: np.ndarray,
+               min_confidence: float, depth_m: np.ndarray | None = None, gt_depth_m: np.ndarray | None = None) -> dict:
+    """What the confidence and the trusted depth are scored on, for one prediction.
+
+    Args:
+        disparity: (H, W) the dense answer, pixels, NaN = none.
+        measured: (H, W) bool, where the method answered before filling.
+        confidence: (H, W) float in [0, 1].
+        gt: (H, W) GT disparity, pixels, NaN = unknown.
+        min_confidence: what ``depth.png`` keeps.
+        depth_m, gt_depth_m: (H, W) the answer's and the true depth, metres (None: no depth metrics).
+
+    Returns:
+        ``hist`` (:func:`~monobino.evaluation.metrics.confidence_histogram`, sparse rows
+        ``[level, good, bad]``), ``baseline`` (the same for a confidence of 1 where measured, 0 where
+        filled), and with depths ``depth`` / ``depth_dense``: :class:`DepthSums` of the trusted and of
+        every answer, plus ``depth_by_range``: the trusted ones' in each :data:`DEPTH_EDGES` bin.
+    """
+    out = {"hist": _sparse_hist(confidence_histogram(disparity, gt, confidence)),
+           "baseline": _sparse_hist(confidence_histogram(disparity, gt, measured.astype(np.float32)))}
+    if depth_m is not None and gt_depth_m is not None:
+        trusted = np.where(confidence >= min_confidence, depth_m, np.nan)
+        for key, z in (("depth", trusted), ("depth_dense", depth_m)):
+            d = DepthSums()
+            d.add(z, gt_depth_m)
+            out[key] = d.to_dict()
+        bins = []
+        for lo, hi in zip(DEPTH_EDGES[:-1], DEPTH_EDGES[1:]):
+            d = DepthSums()
+            d.add(trusted, gt_depth_m, (gt_depth_m >= lo) & (gt_depth_m < hi))
+            bins.append(d.to_dict())
+        out["depth_by_range"] = bins
+    return out
+
+
+def pool_trust(per_sample: list[dict], min_confidence: float) -> dict:
+    """Pool the ``"trust"`` entries of per-sample sums: ``{method: {condition: scores}}`` with
+    ``trusted_density`` and ``trusted_bad_2`` (%, of the pixels ``depth.png`` keeps), ``ause`` and
+    ``ause_baseline`` (percentage points, the confidence's and "measured = 1, filled = 0"'s),
+    ``curve`` and ``baseline_curve`` (:class:`~monobino.evaluation.metrics.Sparsification` as dicts),
+    and where depths were scored ``depth`` / ``depth_dense`` (:class:`~monobino.evaluation.metrics.DepthMetrics`
+    as dicts) and ``depth_by_range`` (one per :data:`DEPTH_EDGES` bin)."""
+    acc: dict = {}
+    for rec in per_sample:
+        for cond, methods in rec.get("trust", {}).items():
+            for method, t in methods.items():
+                a = acc.setdefault(method, {}).setdefault(cond, {"hist": 0, "baseline": 0})
+                a["hist"] = a["hist"] + _dense_hist(t["hist"])
+                a["baseline"] = a["baseline"] + _dense_hist(t["baseline"])
+                for key in ("depth", "depth_dense"):
+                    if key in t:
+                        a.setdefault(key, DepthSums()).merge(t[key])
+                if "depth_by_range" in t:
+                    bins = a.setdefault("depth_by_range", [DepthSums() for _ in t["depth_by_range"]])
+                    for b, d in zip(bins, t["depth_by_range"]):
+                        b.merge(d)
+    out: dict = {}
+    for method, conds in acc.items():
+        for cond, a in conds.items():
+            curve, base = sparsification(a["hist"]), sparsification(a["baseline"])
+            density, bad = trusted_scores(a["hist"], min_confidence)
+            r = {"trusted_density": density, "trusted_bad_2": bad, "ause": curve.ause, "ause_baseline": base.ause,
+                 "curve": curve.as_dict(), "baseline_curve": base.as_dict()}
+            for key in ("depth", "depth_dense"):
+                if key in a:
+                    r[key] = a[key].result().as_dict()
+            if "depth_by_range" in a:
+                r["depth_by_range"] = [b.result().as_dict() for b in a["depth_by_range"]]
+            out.setdefault(method, {})[cond] = r
+    return out
+
+
+def markdown_trust_table(trust: dict, methods: tuple[str, ...], min_confidence: float,
+                         conditions: tuple[str, ...] = CONDITIONS) -> str:
+    """Trusted depth and confidence per method: the share of the GT pixels ``depth.png`` keeps, the
+    share of those off by > 2 px, and AUSE of the confidence and of "measured = 1, filled = 0"."""
+    head = "| method | " + " | ".join(f"trusted % ({c}) | trusted Bad2 % ({c}) | AUSE ({c}) | AUSE measured/filled ({c})"
+                                     for c in conditions) + " |"
+    lines = [head, "|" + "---|" * (1 + 4 * len(conditions))]
+    for m in methods:
+        row = [m]
+        for c in conditions:
+            r = trust.get(m, {}).get(c)
+            row += ["-"] * 4 if r is None else [fmt(r["trusted_density"], True), fmt(r["trusted_bad_2"], True),
+                                                 fmt(r["ause"], True), fmt(r["ause_baseline"], True)]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def markdown_depth_table(trust: dict, methods: tuple[str, ...], key: str = "depth",
+                         conditions: tuple[str, ...] = CONDITIONS) -> str:
+    """Depth-unit metrics per method and condition (``key``: ``depth`` = the trusted pixels,
+    ``depth_dense`` = every answer); empty when no depth was scored."""
+    lines = ["| method | projector | AbsRel | MAE mm | RMSE mm | δ<1.25 % | off >2% % | off >5% % | off >10% % | density % |",
+             "|" + "---|" * 10]
+    for m in methods:
+        for c in conditions:
+            d = trust.get(m, {}).get(c, {}).get(key)
+            if d is None:
+                continue
+            lines.append(f"| {m} | {c} | {fmt(d['abs_rel'])} | {fmt_mm(d['mae_mm'])} | {fmt_mm(d['rmse_mm'])} | "
+                         f"{fmt(d['delta_1_25'], True)} | {fmt(d['off_2pct'], True)} | {fmt(d['off_5pct'], True)} | "
+                         f"{fmt(d['off_10pct'], True)} | {fmt(d['density'], True)} |")
+    return "\n".join(lines) if len(lines) > 2 else ""
+
+
+def trust_sections(trust: dict, methods: tuple[str, ...], min_confidence: float) -> str:
+    """The markdown an evaluation adds for the trusted depth: the trust table and the depth-unit tables."""
+    md = (f"\nTrusted depth (what depth.png keeps: confidence >= {min_confidence:g}), its Bad2, and the confidence's "
+          "AUSE (area between its sparsification curve of Bad2 and the oracle's, percentage points, lower is better) "
+          "against a confidence of 1 where the method measured and 0 where it filled:\n\n"
+          + markdown_trust_table(trust, methods, min_confidence) + "\n")
+    for key, what in (("depth", "the trusted pixels (depth.png)"), ("depth_dense", "every answer (depth_dense.png)")):
+        table = markdown_depth_table(trust, methods, key)
+        if table:
+            md += f"\nIn depth units, {what}, against the true depth:\n\n{table}\n"
+    return md

@@ -136,6 +136,11 @@ def fmt(x: float | None, pct: bool = False) -> str:
     return f"{x:.2f}" if pct else f"{x:.3f}"
 
 
+def fmt_mm(x: float) -> str:
+    """Millimetres as the tables print them: 1 decimal, '-' for none."""
+    return "-" if math.isnan(x) else f"{x:.1f}"
+
+
 def write_run_report(path: Path, title: str, panels: list[tuple[str, np.ndarray, str | None]],
                      facts: list[tuple[str, str]], metrics: dict | None = None,
                      depth_metrics: dict | None = None) -> None:
@@ -146,23 +151,26 @@ def write_run_report(path: Path, title: str, panels: list[tuple[str, np.ndarray,
         title: page title.
         panels: (caption, (H, W) or (H, W, 3) float image in [0, 1], colour-bar data URI or None).
         facts: (name, value) rows: method, rig summary, timings.
-        metrics: against ground truth, :class:`~monobino.evaluation.metrics.DisparityMetrics` as a dict.
-        depth_metrics: against ground-truth depth, :class:`~monobino.evaluation.metrics.DepthMetrics` as a dict.
+        metrics: against ground truth: {row name: :class:`~monobino.evaluation.metrics.DisparityMetrics`
+            as a dict} (a row of the dense answer, where a missing pixel counts as bad, and one of the
+            trusted pixels, scored on themselves, with their density).
+        depth_metrics: against ground-truth depth: {row name: :class:`~monobino.evaluation.metrics.DepthMetrics`
+            as a dict}.
     """
     body = "<div class='grid'>" + "".join(_figure(image_uri(img), cap, bar) for cap, img, bar in panels) + "</div>"
     body += "<h2>Run</h2>" + _table(["", ""], [[html.escape(k), html.escape(v)] for k, v in facts], "facts")
-    if metrics is not None:
-        body += "<h2>Against the ground truth</h2>" + _table(
-            ["EPE px", "Bad0.5 %", "Bad1 %", "Bad2 %", "density %"],
-            [[fmt(metrics["epe"]), fmt(metrics["bad_0_5"], True), fmt(metrics["bad_1"], True),
-              fmt(metrics["bad_2"], True), fmt(metrics["density"], True)]], "metrics")
-    if depth_metrics is not None:
-        d = depth_metrics
-        body += "<h2>In depth units (depth.png against the true depth)</h2>" + _table(
-            ["AbsRel", "MAE mm", "RMSE mm", "δ<1.25 %", "off >2% %", "off >5% %", "off >10% %", "density %"],
-            [[fmt(d["abs_rel"]), f"{d['mae_mm']:.1f}", f"{d['rmse_mm']:.1f}", fmt(d["delta_1_25"], True),
+    if metrics:
+        body += "<h2>Against the ground truth, disparity pixels</h2>" + _table(
+            ["", "EPE px", "Bad0.5 %", "Bad1 %", "Bad2 %", "density %"],
+            [[html.escape(name), fmt(m["epe"]), fmt(m["bad_0_5"], True), fmt(m["bad_1"], True),
+              fmt(m["bad_2"], True), fmt(m["density"], True)] for name, m in metrics.items()], "metrics")
+    if depth_metrics:
+        body += "<h2>Against the true depth, depth units</h2>" + _table(
+            ["", "AbsRel", "MAE mm", "RMSE mm", "δ<1.25 %", "off >2% %", "off >5% %", "off >10% %", "density %"],
+            [[html.escape(name), fmt(d["abs_rel"]), fmt_mm(d["mae_mm"]), fmt_mm(d["rmse_mm"]),
+              fmt(d["delta_1_25"], True),
               fmt(d["off_2pct"], True), fmt(d["off_5pct"], True), fmt(d["off_10pct"], True),
-              fmt(d["density"], True)]], "metrics")
+              fmt(d["density"], True)] for name, d in depth_metrics.items()], "metrics")
     atomic_write_text(path, _page(title, body))
 
 
@@ -181,28 +189,45 @@ def table2_html(pooled: dict, subset: str, methods: tuple[str, ...], conditions:
     return _table(head, rows, f"table2 {subset}")
 
 
-def _bad_curve_uri(pooled: dict, methods: tuple[str, ...], conditions: tuple[str, ...]) -> str:
+def method_styles(methods: tuple[str, ...], default: str | None = None) -> dict[str, dict]:
+    """Matplotlib line settings per method: each its own colour (tab20 has 20, in pairs of a dark and a
+    light shade; the dark ones come first), the default method black, thick and named so in the legend."""
+    plt = _pyplot()
+    cmap = plt.get_cmap("tab20")
+    order = [2 * i for i in range(10)] + [2 * i + 1 for i in range(10)]
+    styles, k = {}, 0
+    for m in methods:
+        if m == default:
+            styles[m] = {"color": "black", "linewidth": 2.6, "zorder": 5, "label": f"{m} (default)"}
+        else:
+            styles[m] = {"color": cmap(order[k % 20]), "linewidth": 1.3, "zorder": 2, "label": m}
+            k += 1
+    return styles
+
+
+def _bad_curve_uri(pooled: dict, methods: tuple[str, ...], conditions: tuple[str, ...],
+                   styles: dict[str, dict]) -> str:
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(conditions), figsize=(5 * len(conditions), 3.2), squeeze=False)
     for ax, c in zip(axes[0], conditions):
         for m in methods:
             r = pooled.get("all", {}).get(m, {}).get(c)
             if r is not None and not math.isnan(r["bad_2"]):
-                ax.plot([0.5, 1, 2], [r["bad_0_5"], r["bad_1"], r["bad_2"]], marker="o", label=m)
+                ax.plot([0.5, 1, 2], [r["bad_0_5"], r["bad_1"], r["bad_2"]], marker="o", **styles[m])
         ax.set(xlabel="threshold x, px", ylabel="Bad x, %", title=f"projector {c}", ylim=(0, 100), xticks=[0.5, 1, 2])
         ax.grid(alpha=0.3)
     axes[0][-1].legend(fontsize=7, loc="upper right")
     return _figure_uri(fig)
 
 
-def _by_depth_uri(by_depth: dict, edges: list[float]) -> str:
+def _by_depth_uri(by_depth: dict, edges: list[float], styles: dict[str, dict]) -> str:
     """EPE against depth per method (projector on), and structured light's density against depth."""
     plt = _pyplot()
     centres = [(a + b) / 2 for a, b in zip(edges[:-1], edges[1:])]
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.2))
     for m, bins in by_depth.items():
         epe = [b["abs_err"] / b["n_scored"] if b["n_scored"] else np.nan for b in bins]
-        ax1.plot(centres, epe, marker="o", label=m)
+        ax1.plot(centres, epe, marker="o", **styles.get(m, {"label": m}))
         if m == "msl":
             ax2.plot(centres, [100 * b["n_pred"] / b["n_gt"] if b["n_gt"] else np.nan for b in bins], marker="o")
     ax1.set(xlabel="depth, m", ylabel="EPE, px", title="error against depth (projector on)")
@@ -214,10 +239,82 @@ def _by_depth_uri(by_depth: dict, edges: list[float]) -> str:
     return _figure_uri(fig)
 
 
+def _sparsification_uri(trust: dict, methods: tuple[str, ...], conditions: tuple[str, ...],
+                        styles: dict[str, dict]) -> str:
+    """Bad2 of the k % most confident pixels against k, per method and condition, with the default's
+    oracle (dotted) and its "measured = 1, filled = 0" curve (dashed)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(conditions), figsize=(5.5 * len(conditions), 3.6), squeeze=False)
+    for ax, c in zip(axes[0], conditions):
+        for m in methods:
+            r = trust.get(m, {}).get(c)
+            if r is None:
+                continue
+            k = 100 * np.asarray(r["curve"]["steps"])
+            ax.plot(k, r["curve"]["bad"], **styles[m])
+            if styles[m]["color"] == "black":
+                ax.plot(k, r["baseline_curve"]["bad"], color="black", linestyle="--", linewidth=1,
+                        label="default, measured = 1 / filled = 0")
+                ax.plot(k, r["curve"]["oracle"], color="black", linestyle=":", linewidth=1, label="default, oracle")
+        ax.set(xlabel="k: share of the most confident pixels kept, %", ylabel="Bad2 of those, %",
+               title=f"projector {c}", xlim=(10, 100), ylim=(0, None))
+        ax.grid(alpha=0.3)
+    axes[0][-1].legend(fontsize=6.5, loc="upper left")
+    return _figure_uri(fig)
+
+
+def _depth_range_uri(trust: dict, methods: tuple[str, ...], edges: list[float], styles: dict[str, dict]) -> str:
+    """AbsRel of the trusted depth and its density against the true depth (projector on)."""
+    plt = _pyplot()
+    centres = [(a + b) / 2 for a, b in zip(edges[:-1], edges[1:])]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.4))
+    for m in methods:
+        bins = trust.get(m, {}).get("on", {}).get("depth_by_range")
+        if bins:
+            ax1.plot(centres, [100 * b["abs_rel"] for b in bins], marker="o", markersize=3, **styles[m])
+            ax2.plot(centres, [b["density"] for b in bins], marker="o", markersize=3, **styles[m])
+    ax1.set(xlabel="true depth, m", ylabel="AbsRel, % of depth", title="trusted depth: error against range (projector on)")
+    ax1.grid(alpha=0.3)
+    ax2.set(xlabel="true depth, m", ylabel="trusted pixels, %", title="trusted depth: density against range", ylim=(0, 100))
+    ax2.grid(alpha=0.3)
+    ax2.legend(fontsize=6.5)
+    return _figure_uri(fig)
+
+
+def _trust_html(trust: dict, methods: tuple[str, ...], conditions: tuple[str, ...]) -> str:
+    head = ["method"] + [f"{h} ({c})" for c in conditions for h in
+                         ("trusted %", "trusted Bad2 %", "AUSE", "AUSE measured/filled")]
+    rows = []
+    for m in methods:
+        row = [html.escape(m)]
+        for c in conditions:
+            r = trust.get(m, {}).get(c)
+            row += ["-"] * 4 if r is None else [fmt(r["trusted_density"], True), fmt(r["trusted_bad_2"], True),
+                                                 fmt(r["ause"], True), fmt(r["ause_baseline"], True)]
+        rows.append(row)
+    return _table(head, rows, "trust")
+
+
+def _depth_html(trust: dict, methods: tuple[str, ...], conditions: tuple[str, ...], key: str) -> str:
+    rows = []
+    for m in methods:
+        for c in conditions:
+            d = trust.get(m, {}).get(c, {}).get(key)
+            if d is not None:
+                rows.append([html.escape(m), c, fmt(d["abs_rel"]), fmt_mm(d["mae_mm"]), fmt_mm(d["rmse_mm"]),
+                             fmt(d["delta_1_25"], True), fmt(d["off_2pct"], True), fmt(d["off_5pct"], True),
+                             fmt(d["off_10pct"], True), fmt(d["density"], True)])
+    if not rows:
+        return ""
+    return _table(["method", "projector", "AbsRel", "MAE mm", "RMSE mm", "δ<1.25 %", "off >2% %", "off >5% %",
+                   "off >10% %", "density %"], rows, f"depth {key}")
+
+
 def write_evaluation_report(path: Path, title: str, intro: str, pooled: dict, methods: tuple[str, ...],
                             conditions: tuple[str, ...], samples: list[tuple[str, dict]], map_name,
                             table1: dict | None = None, by_depth: dict | None = None,
-                            depth_edges: list[float] | None = None) -> None:
+                            depth_edges: list[float] | None = None, trust: dict | None = None,
+                            min_confidence: float = 0.5, default: str | None = None) -> None:
     """Write ``report.html`` beside an evaluation's ``results.md``.
 
     Args:
@@ -230,8 +327,16 @@ def write_evaluation_report(path: Path, title: str, intro: str, pooled: dict, me
         table1: pooled Table 1, where there is one.
         by_depth: ``{method: [bin sums]}`` (projector on) for the plots against depth.
         depth_edges: the bins' edges, metres.
+        trust: :func:`~monobino.evaluation.tables.pool_trust` output: the trusted-depth and
+            confidence tables, the sparsification plot and, with depths, the depth-unit tables.
+        min_confidence: what the trusted depth kept.
+        default: the default method (drawn black and thick, and named so).
     """
-    body = f"<p>{html.escape(intro)}</p><h2>Table 2, all ground-truth pixels</h2>"
+    styles = method_styles(methods, default)
+    body = f"<p>{html.escape(intro)}</p>"
+    if default in methods:
+        body += f"<p>The default method is <b>{html.escape(default)}</b>.</p>"
+    body += "<h2>Table 2, all ground-truth pixels</h2>"
     body += table2_html(pooled, "all", methods, conditions)
     body += "<h2>Pixels without a hint</h2>" + table2_html(pooled, "no_hint", methods, conditions)
     if table1:
@@ -240,10 +345,27 @@ def write_evaluation_report(path: Path, title: str, intro: str, pooled: dict, me
                 for m, r in table1.items()]
         body += "<h2>Table 1, passive vs speckled right image</h2>" + _table(
             ["network", "EPE (passive)", "EPE (speckled)", "Bad2 % (passive)", "Bad2 % (speckled)"], rows, "table1")
-    body += "<h2>Bad x against the threshold</h2>" + _figure(_bad_curve_uri(pooled, methods, conditions),
+    if trust:
+        body += (f"<h2>Trusted depth and confidence</h2><p>Trusted: what depth.png keeps (confidence ≥ "
+                 f"{min_confidence:g}), as a share of the ground-truth pixels, and the share of those off by more "
+                 "than 2 px. AUSE: the mean gap, in percentage points, between the sparsification curve (Bad2 of the "
+                 "k % most confident pixels, k = 10 … 100) and the oracle's (the pixels ranked by their true error); "
+                 "lower is better. 'measured/filled': the same for a confidence of 1 where the method measured and "
+                 "0 where it filled.</p>" + _trust_html(trust, methods, conditions)
+                 + _figure(_sparsification_uri(trust, methods, conditions, styles),
+                           "sparsification: Bad2 falls as the least confident pixels are dropped", cls="plot"))
+        for key, what in (("depth", "the trusted pixels (depth.png)"), ("depth_dense", "every answer (depth_dense.png)")):
+            table = _depth_html(trust, methods, conditions, key)
+            if table:
+                body += f"<h2>In depth units: {what}</h2>" + table
+        if depth_edges and any("depth_by_range" in r for t in trust.values() for r in t.values()):
+            body += "<h2>Depth error against range</h2>" + _figure(
+                _depth_range_uri(trust, methods, depth_edges, styles), "trusted pixels, projector on", cls="plot")
+    body += "<h2>Bad x against the threshold</h2>" + _figure(_bad_curve_uri(pooled, methods, conditions, styles),
                                                              "pooled over all pixels", cls="plot")
     if by_depth and depth_edges:
-        body += "<h2>Against depth</h2>" + _figure(_by_depth_uri(by_depth, depth_edges), "projector on", cls="plot")
+        body += "<h2>Against depth</h2>" + _figure(_by_depth_uri(by_depth, depth_edges, styles), "projector on",
+                                                   cls="plot")
     head = ["sample"] + [f"{m} Bad2 % ({c})" for m in methods for c in conditions]
     rows = []
     for name, metrics in samples:

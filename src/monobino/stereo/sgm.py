@@ -436,7 +436,8 @@ def _band_sweeps(cost, lo, grey, p1, p2, edge_scale):
 def _select(acc, lo, nd, uniqueness, lr_max_diff, border):
     """Winner-take-all with a uniqueness test, a left-right check and a parabola subpixel fit, over
     each pixel's band of ``acc`` (lo = 0 and a band of nd: the whole range). A match less than
-    ``border`` pixels inside the right image's left edge is dropped.
+    ``border`` pixels inside the right image's left edge is dropped. Returns the disparity and each
+    answer's cost margin: (second best away from the winner's neighbours − best) / second best.
 
     The winners are found with vectorised minima of packed int32 keys ``(cost + 2^15) << 10 | k``
     (the smallest cost, then the smallest k), not with branches. A winner at the edge of its band,
@@ -444,6 +445,7 @@ def _select(acc, lo, nd, uniqueness, lr_max_diff, border):
     """
     h, w, nk = acc.shape
     disp = np.full((h, w), np.nan, np.float32)
+    margin = np.zeros((h, w), np.float32)
     big = np.int32(0x7FFFFFFF)
     for y in nb.prange(h):
         best_r = np.empty(w, np.int32)
@@ -481,7 +483,8 @@ def _select(acc, lo, nd, uniqueness, lr_max_diff, border):
             if lr_max_diff > 0 and abs((best_r[x - bd] & 1023) - bd) > lr_max_diff:
                 continue
             disp[y, x] = sub
-    return disp
+            margin[y, x] = (second - best) / max(abs(second), 1)
+    return disp, margin
 
 
 def _pool_hints(hints: np.ndarray) -> np.ndarray:
@@ -536,7 +539,7 @@ def _path_sum_buffer(shape: tuple[int, ...]):
 
 
 def guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: int, hints: np.ndarray | None = None,
-                         config: GuidedSGMConfig = GuidedSGMConfig()) -> np.ndarray:
+                         config: GuidedSGMConfig = GuidedSGMConfig(), return_margin: bool = False):
     """Semi-global matching of a rectified pair, guided by sparse disparity hints.
 
     Images larger than ``config.coarse_above_px`` are matched coarse to fine (at half size, then in
@@ -549,9 +552,12 @@ def guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: i
             (:func:`monobino.reproject.disparity_range`).
         hints: (H, W) float32 hint disparity ``d'_m``, pixels, NaN = no hint; None = plain SGM.
         config: matching parameters.
+        return_margin: also return each answer's cost margin.
 
     Returns:
-        (H, W) float32 disparity, pixels, NaN = none.
+        (H, W) float32 disparity, pixels, NaN = none; with ``return_margin``, also (H, W) float32 in
+        [0, 1]: (second-best aggregated cost away from the winner's neighbours − the best) / the
+        second best, 0 where there is no answer (a confidence measure: the curve's sharpness).
     """
     check_image(left, "H W", name="left")
     check_image(right, "H W", name="right")
@@ -578,15 +584,21 @@ def guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: i
     lo = None
     if 0 <= config.coarse_above_px < h * w and nd > BAND and min(h, w) >= 32:
         half_size = (w // 2, h // 2)
-        coarse = guided_sgm_disparity(cv2.resize(left, half_size, interpolation=cv2.INTER_AREA),
-                                      cv2.resize(right, half_size, interpolation=cv2.INTER_AREA),
-                                      (nd + 1) // 2, _pool_hints(hints), config)
+        coarse, coarse_margin = guided_sgm_disparity(cv2.resize(left, half_size, interpolation=cv2.INTER_AREA),
+                                                     cv2.resize(right, half_size, interpolation=cv2.INTER_AREA),
+                                                     (nd + 1) // 2, _pool_hints(hints), config, return_margin=True)
         lo = _bands(coarse, left.shape, BAND, nd, config.band_margin)
-        fine = _match(left, right, nd, hints, config, lo)
+        fine, margin = _match(left, right, nd, hints, config, lo)
+        # The band is narrow: the whole curve's sharpness is the coarse level's.
+        margin = np.minimum(margin, cv2.resize(coarse_margin, (w, h), interpolation=cv2.INTER_NEAREST))
         if config.coarse_validity:
             fine[~np.isfinite(cv2.resize(coarse, (w, h), interpolation=cv2.INTER_NEAREST))] = np.nan
-        return fine
-    return _match(left, right, nd, hints, config, lo)
+    else:
+        fine, margin = _match(left, right, nd, hints, config, lo)
+    if return_margin:
+        margin[~np.isfinite(fine)] = 0.0
+        return fine, margin
+    return fine
 
 
 def _match(left, right, nd, hints, config, lo):

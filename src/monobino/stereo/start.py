@@ -33,7 +33,7 @@ START_MATCHERS = ("sgbm", "guided-sgm")
 def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: int,
                              dense_hints: np.ndarray | None = None, hints: np.ndarray | None = None,
                              sgm: GuidedSGMConfig = GuidedSGMConfig(), dense_guidance: bool = True,
-                             guide: np.ndarray | None = None, dot_repair_px: int = 0) -> np.ndarray:
+                             guide: np.ndarray | None = None, dot_repair_px: int = 0, return_margin: bool = False):
     """Classical fusion (method ``msl+guided-sgm``): the structured light's ``d'_m`` where it answers,
     guided SGM everywhere else; plain SGM where neither is given (projector off).
 
@@ -61,9 +61,11 @@ def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparitie
             painted over by a grey opening with a disc of this diameter, pixels
             (:func:`monobino.structured_light.detect.repair_dots`): they are bright specks the RGB
             camera does not see. 0: off.
+        return_margin: also return guided SGM's cost margin (0 where the structured light answers).
 
     Returns:
-        (H, W) float32 disparity, pixels, NaN = none.
+        (H, W) float32 disparity, pixels, NaN = none; with ``return_margin`` also its cost margin
+        (:func:`monobino.stereo.sgm.guided_sgm_disparity`).
     """
     sgm_guide = hints
     if dense_guidance and dense_hints is not None:
@@ -71,10 +73,12 @@ def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparitie
         sgm_guide = dense if hints is None else np.where(np.isfinite(dense), dense, hints)
     if dot_repair_px > 0 and dense_hints is not None and np.isfinite(dense_hints).mean() >= MIN_DOTS_SHARE:
         right = repair_dots(right, dot_repair_px)
-    base = guided_sgm_disparity(left, right, num_disparities, sgm_guide, sgm)
-    if dense_hints is None:
-        return base
-    return np.where(np.isfinite(dense_hints), dense_hints, base).astype(np.float32)
+    base, margin = guided_sgm_disparity(left, right, num_disparities, sgm_guide, sgm, return_margin=True)
+    if dense_hints is not None:
+        from_msl = np.isfinite(dense_hints)
+        base = np.where(from_msl, dense_hints, base).astype(np.float32)
+        margin[from_msl] = 0.0
+    return (base, margin) if return_margin else base
 
 
 def classical_start(left: np.ndarray, right: np.ndarray, num_disparities: int,
