@@ -171,3 +171,18 @@ def test_depth_outputs_stay_in_the_search_range_and_the_cloud_holds_the_pixels_o
     assert np.isfinite(read_pfm(out / "disparity.pfm")).mean() >= np.isfinite(depth).mean()
     # The report gives the error in depth units too.
     assert "depth units" in (out / "report.html").read_text() and "AbsRel" in (out / "report.html").read_text()
+
+
+@pytest.mark.parametrize("command", ["run", "evaluate", "demo", "simulate", "calibrate"])
+def test_help_is_prose_with_real_defaults(command, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([command, "--help"])
+    assert e.value.code == 0
+    text = capsys.readouterr().out
+    assert "``" not in text and ":func:" not in text and ":attr:" not in text and ":mod:" not in text
+    if command == "run":
+        assert "(default: msl+guided-sgm+fill)" in text.replace("\n", " ").replace("│", "").replace("  ", " ")
+        from monobino.pipeline import NETWORK_METHODS
+
+        flat = " ".join(text.replace("│", " ").split())
+        assert all(n in flat for n in NETWORK_METHODS)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import sys
@@ -20,7 +21,7 @@ from tqdm import tqdm
 
 from monobino.errors import MonobinoError
 from monobino.evaluation.evaluate import EvaluationConfig
-from monobino.pipeline import PipelineConfig
+from monobino.pipeline import DEFAULT_METHOD, NETWORK_METHODS, PipelineConfig
 from monobino.rig.calibrate import BoardConfig
 from monobino.simulate.modified_right import ModifyConfig
 from monobino.simulate.render import SimConfig
@@ -40,12 +41,13 @@ class RunArgs:
     out: Path
     """Output folder (replaced atomically: a failed run leaves an earlier result untouched); it
     holds report.html, the page to look at first."""
-    method: str | None = None
-    """Matcher (default: msl+guided-sgm+fill, the method that measures best on real photographs, see
-    the README): msl+guided-sgm (structured light where it answers, guided SGM elsewhere) / guided-sgm /
-    sgbm (``+fill``: holes filled along the row), msl, the bundled networks
-    raft-om-g-cs (guided, starts from a classical estimate), raft-om-g, raft-om / raft-m / raft-o
-    (the paper's variants), or a network checkpoint (.pt) from ``monobino train``."""
+    method: str = DEFAULT_METHOD
+    """The method: the default is the one that measures best on real photographs (docs/benchmarks.md).
+    Classical: msl+guided-sgm (structured light where it answers, guided SGM elsewhere), guided-sgm
+    (SGM guided by a 10% sample of the structured light), sgbm (OpenCV, passive), each with +fill (holes
+    filled along the row), and msl (structured light alone). Networks: {NETWORKS}. Or a network checkpoint
+    (.pt) from monobino train. The hint settings (--pipeline.hint-*) matter only to guided-sgm and the
+    guided networks; the SGM settings only to the SGM methods and the networks that start from them."""
     projector: Literal["on", "off"] = "on"
     """Use ir.png (on) or ir_off.png (off)."""
     outputs: Literal["all", "depth"] = "all"
@@ -241,7 +243,7 @@ def cmd_run(args: RunArgs) -> int:
     from monobino.io.results import write_result
     from monobino.pipeline import DEFAULT_METHOD, check_method, rig_disparity_range, run_pipeline
 
-    method = args.method or DEFAULT_METHOD
+    method = args.method
     check_method(method)
     inputs = (args.capture,) + ((Path(method),) if method.endswith(".pt") else ())
     folders = find_captures(args.capture) if args.capture.is_dir() else [args.capture]
@@ -613,9 +615,38 @@ COMMANDS = {
 }
 
 
+_ROLE = re.compile(r":(?:func|attr|mod|class|data|meth):`~?([^`]*)`")
+
+
+def help_text(doc: str | None) -> str | None:
+    """A field's docstring as ``--help`` shows it: prose without reST markup (``x`` → x; a
+    :func:`a.b.c` reference → c) and without the source's line breaks (blank lines stay)."""
+    if doc is None:
+        return None
+    doc = _ROLE.sub(lambda m: m.group(1).rsplit(".", 1)[-1], doc).replace("``", "")
+    doc = doc.replace("{NETWORKS}", ", ".join(NETWORK_METHODS) or "none bundled")
+    return "\n\n".join(" ".join(line.strip() for line in para.splitlines()) for para in doc.split("\n\n")).strip()
+
+
+def _install_help_text() -> None:
+    # tyro reads each field's docstring through this function: the help gets prose, not markup.
+    from tyro import _docstrings
+
+    if getattr(_docstrings.get_field_docstring, "monobino", False):
+        return
+    original = _docstrings.get_field_docstring
+
+    def field_docstring(*args):
+        return help_text(original(*args))
+
+    field_docstring.monobino = True
+    _docstrings.get_field_docstring = field_docstring
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``monobino`` console script; returns the exit status."""
     argv = sys.argv[1:] if argv is None else argv
+    _install_help_text()
     types = tuple(Annotated[cls, tyro.conf.subcommand(name)] for name, (cls, _) in COMMANDS.items())
     args = tyro.cli(Union[types], args=argv, prog="monobino", config=(tyro.conf.OmitSubcommandPrefixes,),  # type: ignore[valid-type]
                     description="Depth from RGB + filterless IR + speckle projector (structured light fused into stereo).")

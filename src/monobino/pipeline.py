@@ -84,12 +84,14 @@ class PipelineConfig:
     sgm: GuidedSGMConfig = field(default_factory=GuidedSGMConfig)
     """Guided semi-global matching."""
     hint_fraction: float = 0.1
-    """Share of the valid structured-light pixels used as hints (the paper: 10%)."""
+    """Share of the valid structured-light pixels used as hints (the paper: 10%), by guided-sgm and the
+    guided networks; msl+guided-sgm (the default) is guided by all of them and ignores it."""
     hint_seed: int = 0
-    """Seed of the hint sampling."""
+    """Seed of the hint sampling (as hint_fraction: guided-sgm and the guided networks only)."""
     hint_grid: int = 1
-    """Keep only the sampled hints on every n-th row and column: 8 reproduces the paper's protocol
-    (only every 8th pixel reaches its 1/8 cost volume), to compare with its Table 2 like for like."""
+    """An evaluation setting: keep only the sampled hints on every n-th row and column; 8 reproduces the
+    paper's protocol (only every 8th pixel reaches its 1/8 cost volume), to compare with its Table 2
+    like for like. Guided-sgm and the guided networks only."""
     dot_repair_px: int = 5
     """``msl+guided-sgm`` (and so a network's classical start): where the frame carries the
     projector's dots, its SGM matches the right (IR) image with the detected dots painted over by a
