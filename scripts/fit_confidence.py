@@ -4,8 +4,9 @@
     python scripts/fit_confidence.py runs/confidence-rooms
 
 Training rooms only (seeds from 1000): the test rooms (seeds 100…) and the real pairs stay unseen.
-Point it at captures of your own device (with ``gt/disparity.pfm``) and ``--out`` to fit weights for it;
-``monobino run --confidence-model FILE`` then uses them.
+Point it at captures of your own device (with ``gt/disparity.pfm``, e.g. from ``monobino spacetime
+--write-gt``) and ``--out`` to fit weights for it, ``--methods runs/mine/model.pt`` for a network of
+yours; ``DepthStream(..., confidence_model=load_confidence_model(FILE))`` then uses them.
 """
 
 from __future__ import annotations
@@ -14,18 +15,20 @@ import argparse
 from pathlib import Path
 
 from monobino.io.capture import find_captures, read_capture
-from monobino.stereo.confidence import FAMILIES, MODEL_PATH
-from monobino.training.confidence import fit_confidence
+from monobino.pipeline import NETWORK_METHODS
+from monobino.stereo.confidence import MODEL_PATH
+from monobino.training.confidence import CLASSICAL_FITS, fit_confidence
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("captures", type=Path, help="a folder of captures with ground truth")
     ap.add_argument("--out", type=Path, default=MODEL_PATH, help="the weights file to write")
-    ap.add_argument("--families", nargs="+", default=list(FAMILIES), choices=FAMILIES)
+    ap.add_argument("--methods", nargs="+", default=list(CLASSICAL_FITS + NETWORK_METHODS),
+                    help="methods to fit weights for (default: the classical families and every bundled network)")
     args = ap.parse_args()
     captures = (read_capture(f) for f in find_captures(args.captures))
-    summary = fit_confidence(captures, args.out, families=tuple(args.families))
+    summary = fit_confidence(captures, args.out, methods=tuple(args.methods))
     for key, s in summary.items():
         print(f"{key:28s} {s['samples']:9d} samples, {100 * s['good']:5.1f}% within 2 px")
     print(f"wrote {args.out}")

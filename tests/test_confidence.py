@@ -64,7 +64,8 @@ def test_a_broken_confidence_model_is_refused(tmp_path):
     zeros = [[0.0] * len(FEATURES)] * len(SOURCES)
     good = _model(tmp_path)
     assert load_confidence_model(good).weights.keys() == load_confidence_model().weights.keys()
-    for change in ({"features": ["bias"]}, {"weights": {"msl": zeros}},
+    bundled = json.loads(MODEL_PATH.read_text())["weights"]
+    for change in ({"features": ["bias"]}, {"weights": {"msl": zeros}}, {"weights": {**bundled, "../x": zeros}},
                    {"weights": {f: [[float("nan")] * len(FEATURES)] * len(SOURCES) for f in load_confidence_model().weights}}):
         bad = _model(tmp_path, **change)
         load_confidence_model.cache_clear()
@@ -80,10 +81,11 @@ def test_fitting_recovers_a_useful_confidence(tmp_path, tiny_capture):
     from monobino.training.confidence import fit_confidence
 
     out = tmp_path / "fit.json"
-    summary = fit_confidence([tiny_capture], out, families=("sgbm",), progress=False)
+    summary = fit_confidence([tiny_capture], out, methods=("sgbm+fill",), progress=False)
     assert summary["sgbm/matched"]["samples"] > 100
     model = load_confidence_model(out)
-    assert set(model.weights) == set(FAMILIES)
+    assert set(model.weights) == set(FAMILIES) and model.family("sgbm") == "sgbm"
+    assert not np.any(model.weights["network"])  # no network fitted: zero weights, a confidence of 0.5
     from monobino.pipeline import DepthStream
 
     stream = DepthStream(tiny_capture.rig, tiny_capture.reference, "sgbm+fill", confidence_model=model)
@@ -125,3 +127,30 @@ def test_evaluate_reports_the_trusted_depth_and_auses_and_demo_summarises_them(t
     assert f"trusted depth on {fmt(r['trusted_density'], True)}%" in text and "legend:" in text
     best = min(("msl+guided-sgm+fill", "sgbm+fill"), key=lambda m: results["metrics"]["all"][m]["on"]["bad_2"])
     assert f"best on this scene (Bad2 of every answer, projector on): {best}" in text
+
+
+@pytest.mark.parametrize("realism", ["ideal", "typical", "poor"])
+def test_no_output_holds_a_depth_outside_the_search_range(tmp_path, tiny_rig_file, realism):
+    from monobino.cli import main
+    from monobino.io.images import read_depth_png
+    from monobino.io.pointcloud import read_ply
+    from monobino.pipeline import rig_disparity_range
+    from monobino.rig import load_rig, rectification
+
+    sim = tmp_path / "sim"
+    assert main(["simulate", "--out", str(sim), "--scenes", "1", "--seed", "11", "--rig", str(tiny_rig_file),
+                 "--realism", realism]) == 0
+    for projector in ("on", "off"):
+        out = tmp_path / f"out_{projector}"
+        assert main(["run", str(sim / "scene_00011"), "--out", str(out), "--projector", projector,
+                     "--pipeline.min-confidence", "0"]) == 0  # every answer: the widest depth.png
+        rect = rectification(load_rig(out / "rig.yaml"))
+        fb = rect.baseline_m * rect.focal_px
+        lo, hi = fb / rig_disparity_range(rect), fb
+        for name in ("depth.png", "depth_dense.png"):
+            z = read_depth_png(out / name)
+            assert np.isfinite(z).mean() > 0.5, name
+            assert np.nanmin(z) >= lo - 5e-4 and np.nanmax(z) <= hi + 5e-4, (name, np.nanmin(z), np.nanmax(z))
+        pts, _ = read_ply(out / "cloud.ply")
+        assert len(pts) == np.isfinite(read_depth_png(out / "depth.png")).sum()
+        assert pts[:, 2].min() >= lo - 5e-4 and pts[:, 2].max() <= hi + 5e-4

@@ -293,9 +293,9 @@ def test_fault(case, tmp_path, tiny_capture_dir, earlier_result, capfd):
     assert re.search(case.message, err[0]), err[0]
     assert "Traceback" not in err[0]
     if case.code == 0:
-        # The dotless reference: stereo still answers over most of the image.
-        depth = read_depth_png(tmp_path / case.out / "depth.png")
-        assert np.isfinite(depth).mean() > 0.9
+        # The dotless reference: stereo still answers over most of the image, and stands behind much of it.
+        assert np.isfinite(read_depth_png(tmp_path / case.out / "depth_dense.png")).mean() > 0.9
+        assert np.isfinite(read_depth_png(tmp_path / case.out / "depth.png")).mean() > 0.5
         assert not (tmp_path / "pwned").exists()
     assert not (tmp_path / "pwned").exists(), "a model file ran code"
     assert not [p for p in tmp_path.iterdir() if p.name.endswith((".partial", ".old"))]

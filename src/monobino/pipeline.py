@@ -21,8 +21,7 @@ from monobino.reproject import (MIN_DEPTH_M, depth_to_disparity, disparity_range
                                 sample_hints, sample_ir_at_rgb)
 from monobino.rig import Rectification, Rig, rectification
 from monobino.stereo import GuidedSGMConfig, SGBMConfig, guided_sgm_disparity, sgbm_disparity
-from monobino.stereo.confidence import (ConfidenceModel, confidence_features, disparity_confidence, load_confidence_model,
-                                        method_family)
+from monobino.stereo.confidence import ConfidenceModel, confidence_features, disparity_confidence, load_confidence_model
 from monobino.stereo.fill import FILL_SUFFIX, fill_holes
 from monobino.stereo.start import msl_guided_sgm_disparity, network_start
 from monobino.structured_light import MSLConfig, MSLResult, msl_depth, prepare_reference
@@ -146,10 +145,6 @@ class DepthResult:
         """(H, W) float32 :attr:`depth_m` where :attr:`confidence` is at least ``min_confidence``, NaN elsewhere."""
         return np.where(self.confidence >= min_confidence, self.depth_m, np.nan).astype(np.float32)
 
-    def trusted_disparity(self, min_confidence: float) -> np.ndarray:
-        """(H, W) float32 :attr:`disparity` where :attr:`confidence` is at least ``min_confidence``, NaN elsewhere."""
-        return np.where(self.confidence >= min_confidence, self.disparity, np.nan).astype(np.float32)
-
     def msl_confidence(self, rig: Rig) -> np.ndarray:
         """(H, W) float32 structured-light confidence (:attr:`MSLResult.confidence`) where
         ``msl_depth_m`` has a depth, RGB frame; NaN elsewhere."""
@@ -258,7 +253,6 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
     if info is not None:
         info["cost_margin"] = margin
     return disp
-    raise MonobinoError(f"--method: '{method}' is not a stereo matcher")
 
 
 def match_measured(method: str, left: np.ndarray, right: np.ndarray, hints: np.ndarray, num_disparities: int,
@@ -374,7 +368,6 @@ class DepthStream:
         left, right = rect.rectify_rgb(rgb), rect.rectify_ir(ir)
         lap("rectify")
         guide = msl_guide(msl, rig, rect) if self.uses_guide else None
-        filled = self.method.endswith(FILL_SUFFIX)
         raw, measured, cost_margin = match_measured(self.method, left, right, hints, self.num_disparities, cfg,
                                                     hint_dense, guide)
         disp_rect = rect.drop_unseen(raw)
@@ -393,7 +386,7 @@ class DepthStream:
         feats, source = confidence_features(disp_rect, measured, hint_dense, msl_margin, rgb_to_grey(left), cost_margin)
         if self.record_features:
             self.last_features = (feats, source, disp_rect)
-        conf_rect = self.confidence_model.probability(method_family(self.method), feats, source)
+        conf_rect = self.confidence_model.probability(self.method, feats, source)
         confidence = np.nan_to_num(rect.to_original_rgb(conf_rect), nan=0.0)
         confidence[~np.isfinite(depth_m)] = 0.0
         confidence = np.rint(confidence * 255) / np.float32(255)  # the 256 levels of confidence.png

@@ -7,6 +7,7 @@ ground-truth pixels and on pixels without a hint. Table 1, the networks: EPE wit
 from __future__ import annotations
 
 import json
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -26,6 +27,7 @@ from monobino.io.preview import error_map
 from monobino.io.report import link_if_exists, write_evaluation_report
 from monobino.pipeline import DEFAULT_METHOD, NETWORK_METHODS, DepthResult, PipelineConfig, check_method, is_network, run_pipeline
 from monobino.reproject import sample_hints
+from monobino.stereo.confidence import MODEL_PATH as CONFIDENCE_MODEL
 from monobino.rig import rectification
 
 TABLE1_RIGHTS = (("passive", "off"), ("speckled", "on"))
@@ -53,7 +55,8 @@ class EvaluationConfig:
     def cache_key(self) -> dict:
         """What the cached per-sample sums depend on (not where networks run)."""
         return {"methods": [method_key(m) for m in self.methods], "pipeline": repr(replace(self.pipeline, device="cpu")),
-                "table1_gt_fraction": self.table1_gt_fraction, "num_disparities": self.num_disparities}
+                "table1_gt_fraction": self.table1_gt_fraction, "num_disparities": self.num_disparities,
+                "confidence": f"{zlib.crc32(CONFIDENCE_MODEL.read_bytes()):08x}"}
 
 
 def missing_mode(method: str) -> str:

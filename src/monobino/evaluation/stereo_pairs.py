@@ -56,12 +56,16 @@ def evaluate_sample(sample: StereoSample, config: EvaluationConfig, seed: int, m
             dense_in = cond_dense if cond == "on" else None
             disp, measured, margin = match_measured(method, sample.left, right, cond_hints, nd, config.pipeline,
                                                     dense_in)
+            # A depth output holds disparities from 1 px to the largest searched (DepthStream.depth_range_m).
+            in_range = (disp >= 1) & (disp <= nd)
             confidence = rectified_confidence(method, disp, measured, sample.left, dense_in, cost_margin=margin)
+            confidence[~in_range] = 0.0
             missing = missing_mode(method)
             label = method_label(method)
             out[cond][label] = subset_sums(disp, gt, no_hint, missing)
             out.setdefault("trust", {}).setdefault(cond, {})[label] = trust_sums(
-                disp, measured, confidence, gt, config.pipeline.min_confidence, *_depths(disp, gt, sample.calibration))
+                disp, measured, confidence, gt, config.pipeline.min_confidence,
+                *_depths(np.where(in_range, disp, np.nan), gt, sample.calibration))
             if maps_dir is not None:
                 write_image(maps_dir / f"{sample.name}_{method_label(method)}_{CONDITION_NAMES[cond]}.png",
                             error_map(disp, gt))

@@ -12,8 +12,8 @@ about each becomes a few features (:func:`confidence_features`):
 - how many answers surround it, the image texture there, the disparity itself and how far it lies
   from the frame's median disparity (a lone far surface in a room is more often a mismatch).
 
-A logistic model per source turns them into a probability (:func:`disparity_confidence`). Its weights
-are fitted on simulated training rooms (seeds from 1000, never the test seeds) by
+A logistic model per method and source turns them into a probability (:func:`disparity_confidence`).
+Its weights are fitted on simulated training rooms (seeds from 1000, never the test seeds) by
 ``scripts/fit_confidence.py`` and ship as ``models/confidence.json``; the fit and its held-out
 check are in ``models/MODEL_CARD.md``.
 """
@@ -21,6 +21,7 @@ check are in ``models/MODEL_CARD.md``.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -38,15 +39,10 @@ SOURCES = ("msl", "matched", "filled")
 FEATURES = ("bias", "msl_margin", "cost_margin", "agreement", "log_gap", "gap_step", "support", "texture",
             "log_disparity", "below_median", "above_median")
 """The features of one pixel (:func:`confidence_features`), each multiplied by its source's indicator."""
-FAMILIES = ("msl+guided-sgm", "guided-sgm", "sgbm", "network", "msl")
-"""Methods with their own weights: the classical matchers by name, every network together."""
-
-
-def method_family(method: str) -> str:
-    """The weights a method uses: ``msl+guided-sgm+fill`` → ``msl+guided-sgm``; any network or
-    checkpoint → ``network``."""
-    base = method.removesuffix("+fill")
-    return base if base in FAMILIES else "network"
+FAMILIES = ("msl+guided-sgm", "guided-sgm", "sgbm", "msl", "network")
+"""The weights every model holds: the classical matchers by name (with or without ``+fill``), and
+``network`` for a network that has none of its own (a checkpoint of yours). A model may hold more: a
+bundled network's own weights under its name."""
 
 
 @nb.njit(cache=True)
@@ -140,9 +136,18 @@ class ConfidenceModel:
 
     weights: dict
 
-    def probability(self, family: str, features: np.ndarray, source: np.ndarray) -> np.ndarray:
-        """(H, W) float32 in [0, 1]: the chance each pixel is within 2 px of the truth; 0 without an answer."""
-        w = np.asarray(self.weights[family], np.float64)
+    def family(self, method: str) -> str:
+        """The weights ``method`` uses: ``msl+guided-sgm+fill`` → ``msl+guided-sgm``; a network its own
+        (by name, or a checkpoint's file name) where the model has them, else ``network``."""
+        base = method.removesuffix("+fill")
+        if base in self.weights:
+            return base
+        return Path(base).stem if Path(base).stem in self.weights else "network"
+
+    def probability(self, method: str, features: np.ndarray, source: np.ndarray) -> np.ndarray:
+        """(H, W) float32 in [0, 1]: the chance each pixel is within 2 px of the truth; 0 without an
+        answer. ``method``: what made the disparity (:meth:`family` picks its weights)."""
+        w = np.asarray(self.weights[self.family(method)], np.float64)
         out = np.zeros(source.shape, np.float32)
         for s in range(len(SOURCES)):
             sel = source == s
@@ -159,13 +164,18 @@ def load_confidence_model(path: Path = MODEL_PATH) -> ConfidenceModel:
         data = json.loads(Path(path).read_text(encoding="utf-8"))
         if data.get("features") != list(FEATURES) or data.get("sources") != list(SOURCES):
             raise ValueError("features or sources differ from this version's")
+        missing = [f for f in FAMILIES if f not in data["weights"]]
+        if missing:
+            raise ValueError(f"no weights for {', '.join(missing)}")
         weights = {}
-        for fam in FAMILIES:
-            w = np.asarray(data["weights"][fam], np.float64)
+        for fam, values in data["weights"].items():
+            if not isinstance(fam, str) or not re.fullmatch(r"[\w.+-]{1,64}", fam):
+                raise ValueError(f"a family named {str(fam)[:40]!r}")
+            w = np.asarray(values, np.float64)
             if w.shape != (len(SOURCES), len(FEATURES)) or not np.isfinite(w).all():
                 raise ValueError(f"weights of {fam}: shape {w.shape} or non-finite values")
             weights[fam] = w
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         raise MonobinoError(f"{path}: not a confidence model ({exc})") from None
     return ConfidenceModel(weights)
 
@@ -176,7 +186,7 @@ def disparity_confidence(method: str, disparity: np.ndarray, measured: np.ndarra
     """Each pixel's chance of lying within 2 px of the truth, from what ``method`` knows.
 
     Args:
-        method: the method that made ``disparity`` (its family picks the weights, :func:`method_family`).
+        method: the method that made ``disparity`` (it picks the weights, :meth:`ConfidenceModel.family`).
         disparity, measured, msl_disparity, msl_margin, grey, cost_margin: as :func:`confidence_features`.
         model: the weights; None: the bundled ones.
 
@@ -184,4 +194,4 @@ def disparity_confidence(method: str, disparity: np.ndarray, measured: np.ndarra
         (H, W) float32 in [0, 1]; 0 where ``disparity`` has no answer.
     """
     feats, source = confidence_features(disparity, measured, msl_disparity, msl_margin, grey, cost_margin)
-    return (model or load_confidence_model()).probability(method_family(method), feats, source)
+    return (model or load_confidence_model()).probability(method, feats, source)

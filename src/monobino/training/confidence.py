@@ -11,14 +11,21 @@ from tqdm import tqdm
 
 from monobino.atomic import atomic_write_text
 from monobino.io.capture import Capture
-from monobino.pipeline import DepthStream, PipelineConfig
+from monobino.pipeline import NETWORK_METHODS, DepthStream, PipelineConfig, is_network
 from monobino.stereo.confidence import FAMILIES, FEATURES, SOURCES, ConfidenceModel
 
 GOOD_PX = 2.0
 """A pixel counts as right when it lies within this many pixels of the truth."""
-FIT_METHODS = {"msl+guided-sgm": "msl+guided-sgm+fill", "guided-sgm": "guided-sgm+fill", "sgbm": "sgbm+fill",
-               "network": "raft-om-g-cs", "msl": "msl"}
-"""The method whose answers fit each family's weights."""
+CLASSICAL_FITS = ("msl+guided-sgm+fill", "guided-sgm+fill", "sgbm+fill", "msl")
+"""The methods whose answers fit the classical families' weights (a family's weights serve the
+method with and without ``+fill``); every bundled network is fitted on its own answers, and the
+``network`` weights (for checkpoints of yours) on all of theirs together."""
+
+
+def family_name(method: str) -> str:
+    """The family a method's answers fit: ``sgbm+fill`` → ``sgbm``; a network → its name."""
+    base = method.removesuffix("+fill")
+    return base if base in FAMILIES else Path(base).stem
 
 
 def fit_logistic(x: np.ndarray, y: np.ndarray, ridge: float = 1e-3, iterations: int = 50) -> np.ndarray:
@@ -76,35 +83,40 @@ def confidence_samples(stream: DepthStream, gt: np.ndarray, stride: int = 2) -> 
 
 
 def fit_confidence(captures: Iterable[Capture], out_path: Path, config: PipelineConfig = PipelineConfig(),
-                   families: tuple[str, ...] = FAMILIES, progress: bool = True) -> dict:
-    """Fit every family's weights on ``captures`` (with ground truth), projector on and off, and write
-    them to ``out_path`` (JSON, atomically).
+                   methods: tuple[str, ...] = CLASSICAL_FITS + NETWORK_METHODS, progress: bool = True) -> dict:
+    """Fit the weights of every method in ``methods`` on ``captures`` (with ground truth), projector on
+    and off, and write them to ``out_path`` (JSON, atomically). Families without a method get zero
+    weights (a confidence of 0.5).
 
     Returns:
         per family and source: the number of samples and their share within :data:`GOOD_PX`.
     """
     zero = ConfidenceModel({f: np.zeros((len(SOURCES), len(FEATURES))) for f in FAMILIES})
-    data: dict = {f: [] for f in families}
+    data: dict = {}
     for capture in tqdm(list(captures), desc="fit confidence", unit="capture", disable=not progress):
-        for projector, ir in (("on", capture.ir), ("off", capture.ir_off)):
+        for ir in (capture.ir, capture.ir_off):
             if ir is None:
                 continue
-            for fam in families:
-                stream = DepthStream(capture.rig, capture.reference, FIT_METHODS[fam], config, zero)
+            for method in methods:
+                stream = DepthStream(capture.rig, capture.reference, method, config, zero)
                 stream.record_features = True
                 stream.process(capture.rgb, ir)
-                data[fam].append(confidence_samples(stream, capture.gt.disparity))
+                sample = confidence_samples(stream, capture.gt.disparity)
+                data.setdefault(family_name(method), []).append(sample)
+                if is_network(method):
+                    data.setdefault("network", []).append(sample)
     weights, summary = {}, {}
-    for fam in FAMILIES:
+    for fam in dict.fromkeys(FAMILIES + tuple(data)):
         w = np.zeros((len(SOURCES), len(FEATURES)))
-        if fam in data and data[fam]:
+        if data.get(fam):
             x = np.concatenate([d[0] for d in data[fam]])
             s = np.concatenate([d[1] for d in data[fam]])
             y = np.concatenate([d[2] for d in data[fam]])
             for k, name in enumerate(SOURCES):
                 sel = s == k
-                w[k] = fit_logistic(x[sel], y[sel])
-                summary[f"{fam}/{name}"] = {"samples": int(sel.sum()), "good": float(y[sel].mean()) if sel.any() else 0.0}
+                if sel.any():
+                    w[k] = fit_logistic(x[sel], y[sel])
+                    summary[f"{fam}/{name}"] = {"samples": int(sel.sum()), "good": float(y[sel].mean())}
         weights[fam] = w.tolist()
     atomic_write_text(Path(out_path), json.dumps({"features": list(FEATURES), "sources": list(SOURCES),
                                                   "good_px": GOOD_PX, "fit": summary, "weights": weights}, indent=1))
