@@ -21,7 +21,8 @@ import tempfile
 import time
 from pathlib import Path
 
-STAGES = ("load", "structured light", "reprojection and hints", "rectify", "matcher", "back to the RGB image", "write")
+STAGES = ("load", "structured light", "reprojection and hints", "rectify", "matcher", "back to the RGB image", "confidence",
+          "write")
 
 
 def child(capture_dir: str, method: str, frames: int) -> None:

@@ -47,7 +47,7 @@ def test_features_follow_the_fill():
     filled = np.array([[5, 5, 5, 5, 9, 9, 9]], np.float32)
     feats, source = confidence_features(filled, measured, None, None, np.zeros((1, 7), np.float32))
     assert source.tolist() == [[2, 1, 2, 2, 1, 1, 1]]
-    gap, step = feats[..., FEATURES.index("log_gap")], feats[..., FEATURES.index("gap_step")]
+    gap, step = feats[FEATURES.index("log_gap")], feats[FEATURES.index("gap_step")]
     np.testing.assert_allclose(np.expm1(gap), [[1, 0, 1, 1, 0, 0, 0]], atol=1e-6)
     np.testing.assert_allclose(step * 16, [[0, 0, 4, 4, 0, 0, 0]], atol=1e-6)  # 9 - 5 across the hole
 

@@ -54,7 +54,8 @@ def test_every_layout_matches_as_well_as_the_rectified_ir_right_rig(ir_left, rot
     assert mm.density > 30 and mm.bad_2 < 2, mm
 
 
-def test_a_stream_gives_what_run_gives_frame_after_frame(tiny_capture):
+def test_a_stream_reused_frame_after_frame_gives_what_a_fresh_one_gives(tiny_capture):
+    # run_pipeline builds a fresh DepthStream per call: nothing of one frame may leak into the next.
     from monobino.errors import MonobinoError
     from monobino.pipeline import DepthStream
 
@@ -66,7 +67,9 @@ def test_a_stream_gives_what_run_gives_frame_after_frame(tiny_capture):
         np.testing.assert_array_equal(res.disparity, one.disparity)
         np.testing.assert_array_equal(res.depth_m, one.depth_m)
         np.testing.assert_array_equal(res.msl.confidence, one.msl.confidence)
-    assert set(stream.timings) == {"structured light", "reprojection and hints", "rectify", "matcher", "back to the RGB image"}
+        np.testing.assert_array_equal(res.confidence, one.confidence)
+    assert set(stream.timings) == {"structured light", "reprojection and hints", "rectify", "matcher",
+                                   "back to the RGB image", "confidence"}
     with pytest.raises(MonobinoError, match="rgb: size"):
         stream.process(cap.rgb[:-2], cap.ir)
 

@@ -170,8 +170,10 @@ def test_a_hint_beyond_the_search_range_leaves_the_costs_flat():
     just_past, far_past = (np.full(left.shape, np.nan, np.float32) for _ in range(2))
     just_past[:, 20:] = nd + 6.9  # ceil(g - 7 sigma) = nd: every cost of these pixels is S
     far_past[:, 20:] = nd + 5000.0
-    want = _match(left, right, nd, just_past, cfg, None)
-    np.testing.assert_array_equal(_match(left, right, nd, far_past, cfg, None), want)
+    want, want_margin = _match(left, right, nd, just_past, cfg, None)
+    got, got_margin = _match(left, right, nd, far_past, cfg, None)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(got_margin, want_margin)
     assert np.isfinite(want[:, :20]).mean() > 0.5
 
 
@@ -186,9 +188,10 @@ def test_band_matcher_with_the_whole_range_as_band_is_the_full_matcher():
     hints = np.full(left.shape, np.nan, np.float32)
     hints[::3, ::4] = 5.3
     cfg = GuidedSGMConfig()
-    full = _match(left, right, BAND, hints, cfg, None)
-    band = _match(left, right, BAND, hints, cfg, np.zeros(left.shape, np.int32))
+    full, full_margin = _match(left, right, BAND, hints, cfg, None)
+    band, band_margin = _match(left, right, BAND, hints, cfg, np.zeros(left.shape, np.int32))
     np.testing.assert_array_equal(full, band)  # NaNs in the same places, the same values elsewhere
+    np.testing.assert_array_equal(full_margin, band_margin)
     assert np.isfinite(full).mean() > 0.8
 
 

@@ -46,6 +46,25 @@ bundled network's own weights under its name."""
 
 
 @nb.njit(cache=True)
+def _agreement(d, finite, out):
+    """Per pixel: how many of the 8 answers two pixels away (rows and columns -2, 0, +2) lie within
+    1 px of its disparity ``d`` (0 where it has none)."""
+    h, w = d.shape
+    for y in range(h):
+        for x in range(w):
+            n = 0
+            for dy in (-2, 0, 2):
+                yy = y + dy
+                if yy < 0 or yy >= h:
+                    continue
+                for dx in (-2, 0, 2):
+                    xx = x + dx
+                    if (dy or dx) and 0 <= xx < w and finite[yy, xx] and abs(d[yy, xx] - d[y, x]) <= 1.0:
+                        n += 1
+            out[y, x] = n
+
+
+@nb.njit(cache=True)
 def _gaps(measured, disparity, gap, step):
     """Per pixel of a row hole: the distance to the nearer answer on its row and the disparity step
     between the answers either side (the one answer's value at a border: step 0)."""
@@ -92,7 +111,7 @@ def confidence_features(disparity: np.ndarray, measured: np.ndarray, msl_dispari
     followed along its rows.
 
     Returns:
-        features (H, W, len(FEATURES)) float32, and source (H, W) int8: an index into
+        features (len(FEATURES), H, W) float32, and source (H, W) int8: an index into
         :data:`SOURCES`, -1 where ``disparity`` has no answer.
     """
     h, w = disparity.shape
@@ -107,13 +126,8 @@ def confidence_features(disparity: np.ndarray, measured: np.ndarray, msl_dispari
         is_msl = measured & np.isfinite(msl_disparity) & (np.abs(d - np.nan_to_num(msl_disparity)) < 0.5)
         source[is_msl] = 0
         margin[is_msl] = 1.0 if msl_margin is None else np.nan_to_num(msl_margin[is_msl], nan=0.0)
-    pad = np.pad(np.where(finite, d, np.nan), 2, mode="constant", constant_values=np.nan)
     agree = np.zeros((h, w), np.float32)
-    for dy in (-2, 0, 2):
-        for dx in (-2, 0, 2):
-            if dy or dx:
-                with np.errstate(invalid="ignore"):
-                    agree += np.abs(pad[2 + dy:2 + dy + h, 2 + dx:2 + dx + w] - d) <= 1.0
+    _agreement(d, finite, agree)
     gap = np.zeros((h, w), np.float32)
     step = np.zeros((h, w), np.float32)
     _gaps(np.ascontiguousarray(measured), d, gap, step)
@@ -125,9 +139,11 @@ def confidence_features(disparity: np.ndarray, measured: np.ndarray, msl_dispari
     cost[~measured] = 0.0
     median = float(np.median(d[measured])) if measured.any() else 0.0
     rel = np.clip(np.log((d + 1) / (median + 1)), -2, 2)
-    feats = np.stack([np.ones((h, w), np.float32), margin, cost, agree / 8, np.log1p(gap), np.minimum(step, 16) / 16,
-                      support, np.minimum(texture * 10, 1), np.log1p(d), np.maximum(-rel, 0), np.maximum(rel, 0)], -1)
-    return feats.astype(np.float32), source
+    feats = np.empty((len(FEATURES), h, w), np.float32)  # one contiguous plane per feature
+    for i, plane in enumerate((1.0, margin, cost, agree / 8, np.log1p(gap), np.minimum(step, 16) / 16, support,
+                               np.minimum(texture * 10, 1), np.log1p(d), np.maximum(-rel, 0), np.maximum(rel, 0))):
+        feats[i] = plane
+    return feats, source
 
 
 @dataclass(frozen=True)
@@ -147,13 +163,12 @@ class ConfidenceModel:
     def probability(self, method: str, features: np.ndarray, source: np.ndarray) -> np.ndarray:
         """(H, W) float32 in [0, 1]: the chance each pixel is within 2 px of the truth; 0 without an
         answer. ``method``: what made the disparity (:meth:`family` picks its weights)."""
-        w = np.asarray(self.weights[self.family(method)], np.float64)
-        out = np.zeros(source.shape, np.float32)
-        for s in range(len(SOURCES)):
-            sel = source == s
-            if sel.any():
-                z = features[sel].astype(np.float64) @ w[s]
-                out[sel] = 1.0 / (1.0 + np.exp(-np.clip(z, -30, 30)))
+        w = np.asarray(self.weights[self.family(method)], np.float32)
+        flat = source.ravel()
+        z = w @ features.reshape(len(FEATURES), -1)  # (sources, H * W)
+        z = np.clip(z[np.maximum(flat, 0), np.arange(flat.size)], -30, 30)
+        out = (1.0 / (1.0 + np.exp(-z))).reshape(source.shape).astype(np.float32)
+        out[source < 0] = 0.0
         return out
 
 

@@ -79,7 +79,7 @@ def confidence_samples(stream: DepthStream, gt: np.ndarray, stride: int = 2) -> 
     sel[::stride, ::stride] = True
     sel &= np.isfinite(gt) & (source >= 0)
     good = np.abs(disparity[sel] - gt[sel]) <= GOOD_PX
-    return feats[sel], source[sel], good
+    return feats[:, sel].T, source[sel], good
 
 
 def fit_confidence(captures: Iterable[Capture], out_path: Path, config: PipelineConfig = PipelineConfig(),
