@@ -31,11 +31,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seed", type=int, default=101)
     parser.add_argument("--full", action="store_true", help="also the D415 at its full size (1920x1080 / 1280x720)")
+    parser.add_argument("--layouts", nargs="+", default=None, help="only these layouts (by their first word)")
     args = parser.parse_args()
     rigs = ([("D415 full size", preset("d415"))] if args.full else []) + [
         ("D415 half size", _layout("d415")), ("IR left of RGB", _layout("ir-left")),
         ("6 mm vertical offset", _layout("vertical-offset")), ("RGB a quarter of IR", _layout("rgb-quarter-of-ir")),
         ("half preset (rectified)", preset("half"))]
+    if args.layouts:
+        rigs = [(name, rig) for name, rig in rigs if name.split()[0] in args.layouts]
     print(f"method {DEFAULT_METHOD}, seed {args.seed}")
     print("| layout (RGB / IR) | projector | seen pixels with depth | AbsRel | Bad2 % | s |")
     print("|---|---|---|---|---|---|")

@@ -20,7 +20,8 @@ import torch
 
 from monobino.evaluation.metrics import MetricSums
 from monobino.io.images import rgb_to_grey
-from monobino.pipeline import MODELS_DIR, NETWORK_METHODS, PipelineConfig, msl_guide, msl_hints, rig_disparity_range
+from monobino.pipeline import MODELS_DIR, NETWORK_METHODS, PipelineConfig, msl_guide, msl_hints
+from monobino.reproject import rig_disparity_range
 from monobino.reproject import sample_hints
 from monobino.rig import preset, rectification
 from monobino.simulate import simulate_capture

@@ -17,9 +17,8 @@ import time
 
 import torch
 
-from monobino.pipeline import (METHODS, NETWORK_METHODS, PipelineConfig, _network, match_rectified, msl_hints,
-                               rig_disparity_range, run_pipeline)
-from monobino.reproject import sample_hints
+from monobino.pipeline import METHODS, NETWORK_METHODS, PipelineConfig, _network, match_rectified, msl_hints, run_pipeline
+from monobino.reproject import rig_disparity_range, sample_hints
 from monobino.rig import preset, rectification
 from monobino.simulate import simulate_capture
 

@@ -29,7 +29,7 @@ def child(capture_dir: str, method: str, frames: int) -> None:
     import numba
 
     from monobino.io.capture import read_capture
-    from monobino.io.results import write_result
+    from monobino.results import write_result
     from monobino.pipeline import DepthStream
     from monobino.threads import configure_threads
 

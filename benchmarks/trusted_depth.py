@@ -22,7 +22,7 @@ from tqdm import tqdm
 from monobino.io.capture import find_captures, read_capture
 from monobino.io.images import read_depth_png
 from monobino.io.pointcloud import read_ply
-from monobino.io.results import write_result
+from monobino.results import write_result
 from monobino.pipeline import DEFAULT_METHOD, DepthStream, PipelineConfig
 
 

@@ -1,4 +1,22 @@
+import os
+
 import pytest
+
+REQUIRED = {w.strip() for w in os.environ.get("MONOBINO_REQUIRE", "").split(",") if w.strip()}
+"""What this run must not skip (``MONOBINO_REQUIRE=chromium,realdata,root``, as ``.ci/run`` sets it for
+what its machine has): a test skipped for a reason that names one of them fails instead."""
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    if report.skipped and REQUIRED:
+        reason = str(report.longrepr[-1] if isinstance(report.longrepr, tuple) else report.longrepr)
+        hit = next((w for w in sorted(REQUIRED) if w in reason), None)
+        if hit is not None:
+            report.outcome = "failed"
+            report.longrepr = f"skipped, but MONOBINO_REQUIRE names {hit!r}: {reason}"
 
 from monobino.rig import Rig, preset, save_rig
 from monobino.simulate import SceneConfig, SimConfig, simulate_capture

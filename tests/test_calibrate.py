@@ -11,7 +11,8 @@ from monobino.atomic import MARKER
 from monobino.cli import main
 from monobino.io.images import read_image, write_image
 from monobino.rig import load_rig, preset
-from monobino.rig.calibrate import BoardConfig, calibrate_folder
+from monobino.io.calibration import calibrate_folder
+from monobino.rig.calibrate import BoardConfig
 from monobino.simulate.calibration import render_calibration_set
 
 
@@ -55,7 +56,13 @@ def test_calibration_recovers_the_rendered_rig(calibration_dir, true_rig):
     assert abs(rig.msl_baseline_m - true_rig.msl_baseline_m) < 0.001
     assert np.abs(c_cal - c_true).max() < 0.0015
     assert report.projector_fit_rms_px < 0.2 and len(report.views_used) == 12
-    np.testing.assert_array_equal(reference, read_image(calibration_dir / "walls" / "wall_0" / "speckle.png", grey=True))
+    # The reference image is the speckle image of the wall the reference distance was measured on
+    # (the first, at 0.80 m), not of the other wall.
+    walls = [read_image(calibration_dir / "walls" / name / "speckle.png", grey=True) for name in ("wall_0", "wall_1")]
+    assert report.walls["wall_0"]["distance_m"] == pytest.approx(rig.reference_distance_m, abs=0.01)
+    assert report.walls["wall_1"]["distance_m"] == pytest.approx(1.30, abs=0.01)
+    np.testing.assert_array_equal(reference, walls[0])
+    assert np.abs(reference - walls[1]).mean() > 0.01
 
 
 def test_several_speckle_images_of_a_wall_are_averaged(tmp_path, calibration_dir):

@@ -15,9 +15,16 @@ from monobino.io.pointcloud import read_ply
 from monobino.stereo.networks import RAFT_PRESETS, build_model, save_model
 
 
-def test_rig_command(capsys, tiny_rig_file):
+def test_rig_command(capsys, tiny_rig_file, tmp_path):
     assert main(["rig", "--template"]) == 0
-    assert "reference_distance_m: 0.80" in capsys.readouterr().out
+    template = capsys.readouterr().out
+    assert "reference_distance_m: 0.80" in template
+    (tmp_path / "rig.yaml").write_text(template)  # the template is a rig file as it stands
+    assert main(["rig", "--check", str(tmp_path / "rig.yaml")]) == 0
+    assert "ok: " in capsys.readouterr().out
+    for args in ([], ["--template", "--preset", "full"]):  # one action, named
+        assert main(["rig", *args]) == 2
+        assert "give one of --template, --preset or --check" in capsys.readouterr().err
     assert main(["rig", "--check", str(tiny_rig_file)]) == 0
     assert "ok: 320x240" in capsys.readouterr().out
     assert main(["rig", "--preset", "full"]) == 0
@@ -142,7 +149,7 @@ def test_bad_input_one_line_no_traceback_and_old_result_kept(tmp_path, tiny_capt
 @pytest.mark.parametrize("method,max_depth", [("sgbm+fill", 0.0), ("msl+guided-sgm+fill", 2.0)])
 def test_depth_outputs_stay_in_the_search_range_and_the_cloud_holds_the_pixels_of_depth_png(
         tmp_path, tiny_capture_dir, method, max_depth):
-    from monobino.pipeline import rig_disparity_range
+    from monobino.reproject import rig_disparity_range
     from monobino.rig import load_rig, rectification
 
     out = tmp_path / "out"

@@ -134,7 +134,7 @@ def test_no_output_holds_a_depth_outside_the_search_range(tmp_path, tiny_rig_fil
     from monobino.cli import main
     from monobino.io.images import read_depth_png
     from monobino.io.pointcloud import read_ply
-    from monobino.pipeline import rig_disparity_range
+    from monobino.reproject import rig_disparity_range
     from monobino.rig import load_rig, rectification
 
     sim = tmp_path / "sim"

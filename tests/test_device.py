@@ -4,19 +4,18 @@ sizes (the D415-like preset and other layouts), and outputs that Open3D and ROS 
 from __future__ import annotations
 
 import json
-import shutil
 
 import numpy as np
 import pytest
 import yaml
 
 from monobino.cli import main
-from monobino.evaluation.metrics import disparity_metrics
 from monobino.io.capture import read_capture, write_capture
 from monobino.io.images import read_depth_png
 from monobino.io.pointcloud import depth_to_points, read_ply
-from monobino.pipeline import rig_disparity_range, run_pipeline
-from monobino.rig import PinholeCamera, Rig, load_rig, preset, rectification, rig_from_dict, rig_to_dict, save_rig
+from monobino.pipeline import run_pipeline
+from monobino.reproject import rig_disparity_range
+from monobino.rig import PinholeCamera, Rig, load_rig, preset, rectification, rig_from_dict, rig_to_dict
 from monobino.rig.rig import transform_points
 from monobino.simulate import SimConfig, simulate_capture
 

@@ -402,7 +402,7 @@ def test_sigterm_while_writing_leaves_no_staging_folder_and_the_earlier_result(t
     out = tmp_path / "out"
     shutil.copytree(earlier_result, out)
     before = snapshot(out)
-    slow_write = ("import sys, time\nimport monobino.io.results as r\nslow = r.write_pfm\n"
+    slow_write = ("import sys, time\nimport monobino.results as r\nslow = r.write_pfm\n"
                   "def write_pfm(*a, **k):\n    time.sleep(2)\n    return slow(*a, **k)\n"
                   "r.write_pfm = write_pfm\nfrom monobino.cli import main\nsys.exit(main(sys.argv[1:]))\n")
     proc = subprocess.Popen([sys.executable, "-c", slow_write, "run", str(tiny_capture_dir), "--out", str(out),

@@ -109,17 +109,25 @@ def test_every_preset_runs_forward_and_backward(architecture, preset):
 
 
 @pytest.mark.parametrize("architecture", list(PRESETS))
-def test_hints_change_the_guided_output_only_through_the_volume(architecture):
+def test_hints_change_the_guided_output_only_through_the_volume(architecture, monkeypatch):
+    from monobino.stereo.networks import guidance, psmnet
+
     torch.manual_seed(0)
     model = build_model(PRESETS[architecture]["tiny"]).eval()
     left, right = torch.rand(1, 3, 32, 64), torch.rand(1, 3, 32, 64)
     none = torch.full((1, 1, 32, 64), NAN)
+    hints = none.clone()
+    hints[..., ::3, ::3] = 12.0
     with torch.no_grad():
         passive = model(left, right)[-1]
         assert torch.allclose(model(left, right, none)[-1], passive)  # all-NaN hints = no hints
-        hints = none.clone()
-        hints[..., ::3, ::3] = 12.0
-        assert not torch.allclose(model(left, right, hints)[-1], passive)
+        guided = model(left, right, hints)[-1]
+        assert (guided - passive).abs().max() > 1e-3
+        # With GSM's gain on the cost volume made 1 everywhere, the hints have no way left to act.
+        gain = guidance.gsm_factor
+        for module in (guidance, psmnet):
+            monkeypatch.setattr(module, "gsm_factor", lambda h, d, lam, sigma: torch.ones_like(gain(h, d, lam, sigma)))
+        assert torch.equal(model(left, right, hints)[-1], passive)
 
 
 def test_checkpoint_round_trip(tmp_path):

@@ -96,7 +96,8 @@ def test_importing_monobino_puts_numpy_blas_on_one_thread():
 
 def test_the_structured_lights_weak_matches_guide_the_fusion_only_with_the_projector_on():
     from monobino.io.images import rgb_to_grey
-    from monobino.pipeline import msl_guide, msl_hints, rig_disparity_range
+    from monobino.pipeline import msl_guide, msl_hints
+    from monobino.reproject import rig_disparity_range
     from monobino.rig import rectification
     from monobino.stereo.fill import fill_holes
     from monobino.stereo.start import msl_guided_sgm_disparity

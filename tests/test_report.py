@@ -14,6 +14,7 @@ from monobino.atomic import MARKER
 from monobino.cli import main
 from monobino.evaluation.metrics import disparity_metrics
 from monobino.io.images import read_pfm
+from monobino.io.pointcloud import read_ply
 from monobino.io.report import fmt
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -23,10 +24,9 @@ needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="chromium is not in
 def _open(url: str, screenshot=None, live: bool = False) -> tuple[str, str]:
     """The DOM after the page settled, and the browser's log; a screenshot too when asked.
 
-    ``live``: a page that keeps a connection open (the viewer's websocket) never lets virtual time
-    settle, so it is read after a fixed wall-clock time instead."""
-    wait = "--timeout=15000" if live else "--virtual-time-budget=5000"
-    common = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", wait,
+    ``live``: the viewer, which draws with WebGL: it needs the GPU process (software rendering
+    where there is no GPU) or its page never starts and never connects to the server."""
+    common = [CHROMIUM, "--headless", "--no-sandbox", *([] if live else ["--disable-gpu"]), "--virtual-time-budget=8000",
               "--enable-logging=stderr", "--v=0", "--window-size=1400,1600"]
     dom = subprocess.run(common + ["--dump-dom", url], capture_output=True, text=True, timeout=120)
     if screenshot is not None:
@@ -35,7 +35,10 @@ def _open(url: str, screenshot=None, live: bool = False) -> tuple[str, str]:
 
 
 def _check_page(dom: str, log: str) -> None:
-    assert "CONSOLE" not in log or "Uncaught" not in log, log[-2000:]
+    # No script error and no resource that failed to load (the page counts both, see io.report).
+    assert "data-page-errors" not in dom, re.search(r'data-page-errors="\d+"', dom).group(0)
+    console = [line for line in log.splitlines() if "CONSOLE" in line]
+    assert not [line for line in console if "Uncaught" in line or "Error" in line], log[-2000:]
     n = int(re.search(r'data-images="(\d+)"', dom).group(1))
     broken = int(re.search(r'data-images-broken="(\d+)"', dom).group(1))
     assert n > 0 and broken == 0, (n, broken)
@@ -122,7 +125,11 @@ def test_view_serves_a_page_the_browser_loads_then_stops(tmp_path, tiny_capture_
     finally:
         proc.terminate()
         proc.wait(timeout=30)
-    assert "viewing" in proc.stdout.read()
+    # The page's own code ran and connected: the server sent it the cloud, every point of cloud.ply.
+    n = len(read_ply(out / "cloud.ply")[0])
+    printed = proc.stdout.read()
+    assert n > 0 and f"viewing {out} ({n} points)" in printed, printed
+    assert f"a browser connected: sent it {n} points" in printed, printed
 
 
 def test_view_without_a_result_is_a_one_line_error(tmp_path):

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from monobino.errors import MonobinoError
+from monobino.io.images import read_image, read_pfm
 from monobino.rig import preset
 from monobino.simulate.sequence import read_sequence, simulate_sequence, write_sequence
 from monobino.spacetime import SpacetimeConfig, spacetime_disparity
@@ -75,5 +76,9 @@ def test_simulate_sequence_then_spacetime_command(tmp_path, tiny_rig_file, tiny_
     m = json.loads((tmp_path / "st" / "metrics.json").read_text())
     assert m["frames"] == 12 and 0.1 < m["density"] < 1 and m["bad_0_5"] < 30
     assert (tmp_path / "st" / "disparity_preview.png").exists() and (cap / "gt" / "depth.png").exists()
+    # The match score: high where space-time stereo kept an answer, lower where it did not.
+    score = read_image(tmp_path / "st" / "score.png", grey=True)
+    kept = np.isfinite(read_pfm(tmp_path / "st" / "disparity.pfm"))
+    assert score.shape == kept.shape and score[kept].mean() > 0.7 and score[kept].mean() > score[~kept].mean() + 0.05, (score[kept].mean(), score[~kept].mean())
     r = cli("spacetime", str(tiny_capture_dir), "--out", str(tmp_path / "none"))
     assert r.returncode == 2 and "no frames" in r.stderr.strip().splitlines()[-1]

@@ -315,17 +315,18 @@ def test_the_classical_fusion_guides_sgm_by_all_of_the_structured_light():
     from monobino.stereo.start import msl_guided_sgm_disparity
     from monobino.training.procedural import ProceduralConfig, procedural_pair
 
-    bad = {True: [], False: []}
+    bad = {"all": [], "sample": []}
     for seed in range(3):
         p = procedural_pair(seed, ProceduralConfig())
         dense = p.msl_hints["speckled"]
         hints = sample_hints(dense, 0.1, 0)
-        for dense_guidance in bad:
-            d = msl_guided_sgm_disparity(rgb_to_grey(p.left), p.rights["speckled"], 128, dense, hints,
-                                         dense_guidance=dense_guidance)
-            np.testing.assert_array_equal(d[np.isfinite(dense)], dense[np.isfinite(dense)])
-            bad[dense_guidance].append(disparity_metrics(fill_holes(d), p.disparity).bad_2)
-    assert np.mean(bad[True]) < 0.85 * np.mean(bad[False]), bad  # measured 9.3 vs 12.3
+        left, right = rgb_to_grey(p.left), p.rights["speckled"]
+        fused = msl_guided_sgm_disparity(left, right, 128, dense, hints)
+        sample_only = np.where(np.isfinite(dense), dense, guided_sgm_disparity(left, right, 128, hints))
+        np.testing.assert_array_equal(fused[np.isfinite(dense)], dense[np.isfinite(dense)])
+        for key, d in (("all", fused), ("sample", sample_only)):
+            bad[key].append(disparity_metrics(fill_holes(d), p.disparity).bad_2)
+    assert np.mean(bad["all"]) < 0.85 * np.mean(bad["sample"]), bad  # measured 9.3 vs 12.3
 
 
 def test_repairing_the_dots_helps_the_fusion_where_hints_are_sparse_and_leaves_passive_pairs_alone():
@@ -364,3 +365,14 @@ def test_repairing_the_dots_helps_the_fusion_where_hints_are_sparse_and_leaves_p
     none = np.full_like(dense, np.nan)
     off = [msl_guided_sgm_disparity(grey, passive, 128, none, dot_repair_px=px) for px in (0, 5)]
     np.testing.assert_array_equal(off[0], off[1])
+
+
+def test_an_even_or_empty_sgm_block_is_refused_not_rounded():
+    from monobino.errors import MonobinoError
+    from monobino.stereo.sgm import GuidedSGMConfig
+
+    img = np.random.default_rng(0).random((16, 32)).astype(np.float32)
+    for block in (0, 4):
+        with pytest.raises(MonobinoError, match=f"sgm.block: .* got {block}"):
+            guided_sgm_disparity(img, img, 8, None, GuidedSGMConfig(block=block))
+    assert np.isfinite(guided_sgm_disparity(img, np.roll(img, -2, 1), 8, None, GuidedSGMConfig(block=3))).any()

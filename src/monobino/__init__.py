@@ -1,13 +1,15 @@
 """monobino: depth from an RGB camera, a filterless IR camera and an IR speckle projector.
 
-The package follows the data flow of the device:
+The package follows the data flow of the device, each part importing only from those before it
+(``errors``, ``threads`` and ``atomic`` are shared by all; ``tests/test_architecture.py`` checks it):
 
-``rig`` (cameras, projector, rectification) → ``simulate`` (virtual captures, sequences, the
-"modified" transform) → ``structured_light`` (IR vs reference → IR-frame depth) → ``reproject``
-(into the RGB camera, hints) → ``stereo`` (passive and guided matchers, ``stereo.networks``) →
-``evaluation`` (metrics, tables); ``datasets`` (public stereo data) and ``training`` feed the
-networks, ``spacetime`` builds ground truth from moving speckles, ``io`` reads and writes the
-capture format and outputs, and ``pipeline`` ties the stages together.
+``rig`` (cameras, projector, rectification, rig files) → ``io`` (the capture format, images, point
+clouds, camera files, HTML reports, a RealSense source) → ``reproject`` (depth ↔ disparity, IR frame →
+RGB camera, hints) → ``structured_light`` (IR vs reference → IR-frame depth) → ``simulate`` (virtual
+captures and sequences, the paper's "modified" pair) → ``stereo`` (passive and guided matchers, the
+networks, the confidence) → ``datasets`` (public stereo data) → ``pipeline`` (one frame through the
+stages) → ``evaluation`` (metrics, tables) → ``training`` (the networks' trainer) and ``spacetime``
+(ground truth from moving speckles) → ``results`` (what ``run`` writes) → ``cli``.
 """
 
 import os

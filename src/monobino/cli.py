@@ -24,7 +24,7 @@ from monobino.evaluation.evaluate import EvaluationConfig
 from monobino.pipeline import DEFAULT_METHOD, NETWORK_METHODS, PipelineConfig
 from monobino.rig.calibrate import BoardConfig
 from monobino.simulate.modified_right import ModifyConfig
-from monobino.simulate.render import SimConfig
+from monobino.simulate.config import SimConfig
 from monobino.spacetime.stereo import SpacetimeConfig
 from monobino.training.config import TRAIN_PRESETS
 
@@ -240,8 +240,9 @@ def cmd_run(args: RunArgs) -> int:
     from monobino.atomic import check_output, output_folder, output_kind
     from monobino.io.capture import find_captures, read_capture
     from monobino.io.report import write_index
-    from monobino.io.results import write_result
-    from monobino.pipeline import DEFAULT_METHOD, check_method, rig_disparity_range, run_pipeline
+    from monobino.results import write_result
+    from monobino.pipeline import check_method, run_pipeline
+    from monobino.reproject import rig_disparity_range
 
     method = args.method
     check_method(method)
@@ -435,7 +436,7 @@ def cmd_demo(args: DemoArgs) -> None:
     from monobino.atomic import output_folder
     from monobino.evaluation.evaluate import evaluate_folder
     from monobino.io.capture import read_capture, write_capture
-    from monobino.io.results import write_result
+    from monobino.results import write_result
     from monobino.rig import preset
     from monobino.simulate import SceneConfig, SimConfig, simulate_capture
 
@@ -546,7 +547,7 @@ def cmd_calibrate(args: CalibrateArgs) -> None:
     from monobino.atomic import atomic_output_dir, check_output
     from monobino.io.images import write_image
     from monobino.rig import save_rig
-    from monobino.rig.calibrate import calibrate_folder
+    from monobino.io.calibration import calibrate_folder
 
     if not args.folder.is_dir():
         raise MonobinoError(f"{args.folder}: not a folder")
@@ -592,6 +593,8 @@ def cmd_capture(args: CaptureArgs) -> None:
 def cmd_rig(args: RigArgs) -> None:
     from monobino.rig import TEMPLATE, load_rig, preset, rig_summary, rig_to_dict
 
+    if [args.template, args.preset is not None, args.check is not None].count(True) != 1:
+        raise MonobinoError("rig: give one of --template, --preset or --check")
     if args.check is not None:
         print(f"{args.check}: ok: {rig_summary(load_rig(args.check))}")
     elif args.preset is not None:

@@ -17,8 +17,8 @@ import numpy as np
 from monobino.errors import MonobinoError, check_image, check_same_size
 from monobino.io.capture import Capture
 from monobino.io.images import rgb_to_grey
-from monobino.reproject import (MIN_DEPTH_M, depth_to_disparity, disparity_range, disparity_to_depth, ir_depth_to_rgb,
-                                sample_hints, sample_ir_at_rgb)
+from monobino.reproject import (MIN_DEPTH_M, depth_to_disparity, disparity_to_depth, ir_depth_to_rgb,
+                                rig_disparity_range, sample_hints, sample_ir_at_rgb)
 from monobino.rig import Rectification, Rig, rectification
 from monobino.stereo import GuidedSGMConfig, SGBMConfig, guided_sgm_disparity, sgbm_disparity
 from monobino.stereo.confidence import ConfidenceModel, confidence_features, disparity_confidence, load_confidence_model
@@ -95,8 +95,7 @@ class PipelineConfig:
     """``msl+guided-sgm`` (and so a network's classical start): where the frame carries the
     projector's dots, its SGM matches the right (IR) image with the detected dots painted over by a
     grey opening with a disc of this diameter, pixels (:func:`monobino.structured_light.detect.repair_dots`);
-    0 = off. Measured on generated data (model card): procedural pairs with dots and no hints
-    24.77 → 21.29% Bad2, with dense hints 9.54 → 9.43; 60 training rooms 8.75 → 8.71 on, off untouched."""
+    0 = off."""
     min_depth_m: float = MIN_DEPTH_M
     """Nearest depth searched, metres: sets the stereo matchers' disparity range and the structured
     light's shift range."""
@@ -106,8 +105,7 @@ class PipelineConfig:
     min_confidence: float = 0.85
     """``depth.png`` and the cloud keep the pixels whose confidence (the estimated chance of lying
     within 2 px of the truth, :mod:`monobino.stereo.confidence`) is at least this; 0 keeps every
-    answer (``depth_dense.png`` always does). 0.85: on the 20 simulated test rooms the default keeps
-    76% of the pixels with the projector on, 1.8% of them off by more than 2 px (16% and 5.3% off)."""
+    answer (``depth_dense.png`` always does)."""
     device: str = "auto"
     """Where networks run: ``auto`` (CUDA if available), ``cpu`` or ``cuda``."""
     precision: Literal["auto", "fp32", "bf16"] = "auto"
@@ -149,11 +147,6 @@ class DepthResult:
         """(H, W) float32 structured-light confidence (:attr:`MSLResult.confidence`) where
         ``msl_depth_m`` has a depth, RGB frame; NaN elsewhere."""
         return sample_ir_at_rgb(self.msl.confidence, self.msl_depth_m, rig)
-
-
-def rig_disparity_range(rect: Rectification, min_depth_m: float = MIN_DEPTH_M) -> int:
-    """The stereo search range of a rig: disparities down to ``min_depth_m`` (eq. 2), a multiple of 16."""
-    return disparity_range(float(depth_to_disparity(min_depth_m, rect.baseline_m, rect.focal_px)))
 
 
 def msl_hints(ir: np.ndarray, capture: Capture, rect: Rectification, config: MSLConfig = MSLConfig(),
@@ -236,7 +229,7 @@ def match_rectified(method: str, left: np.ndarray, right: np.ndarray, hints: np.
         model, guided, device = _network(method, config.device)
         hints = hints if guided else None
         start, start_valid = network_start(model.config, grey, right, num_disparities, dense_hints, hints, config.sgm,
-                                           guide, config.dot_repair_px)
+                                           guide, config.dot_repair_px, config.sgbm)
         from monobino.stereo.networks.infer import use_bf16
 
         return network_disparity(model, left, right, hints, device, start, start_valid,
@@ -323,7 +316,7 @@ class DepthStream:
         self.uses_guide = base.startswith("msl+")
         if is_network(base):
             model = _network(base, config.device)[0]
-            self.uses_guide = getattr(model.config, "start", "zero") == "classical"
+            self.uses_guide = model.config.start == "classical"
         self.timings: dict[str, float] = {}
         self.record_features = False
         """Keep the last frame's confidence features in :attr:`last_features` (``features, source,

@@ -5,8 +5,8 @@ Each library keeps its own pool. Every pool gets the same size (the CPUs this pr
 ends (``OMP_WAIT_POLICY=PASSIVE``, unless set already), so that a stage of one library does not run
 beside another's idling threads that still burn the cores. numpy's OpenBLAS pool is set to one
 thread when ``monobino`` is imported (``OPENBLAS_NUM_THREADS`` if numpy is not loaded yet, else
-through OpenBLAS's own setter): its threads spin for ~0.1 s after each product, even a (N, 3) × (3, 3)
-one, and made the guided SGM that follows the reprojection 45% slower (640×480: 0.24 → 0.165 s).
+through OpenBLAS's own setter): its threads spin after each product, even a small one, and slow the
+numba kernels that follow (docs/decisions.md).
 """
 
 from __future__ import annotations

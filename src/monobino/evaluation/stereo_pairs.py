@@ -18,8 +18,8 @@ from monobino.io.images import rgb_to_grey, write_image
 from monobino.io.preview import error_map
 from monobino.io.report import link_if_exists, write_evaluation_report
 from monobino.pipeline import DEFAULT_METHOD, check_method, match_measured, rectified_confidence
-from monobino.reproject import degrade_like_msl, disparity_range, sample_hints
-from monobino.simulate.modified_right import ModifyConfig, modify_right
+from monobino.reproject import disparity_range, sample_hints
+from monobino.simulate.modified_right import ModifyConfig, modified_pair
 
 CONDITION_NAMES = {"on": "modified", "off": "passive"}
 
@@ -34,6 +34,20 @@ def _depths(disparity: np.ndarray, gt: np.ndarray, calibration) -> tuple[np.ndar
                      for d in (disparity, gt))
 
 
+def sample_conditions(sample: StereoSample, config: EvaluationConfig, seed: int,
+                      modify: ModifyConfig = ModifyConfig()) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
+    """The two pairs a sample is scored on, as ``(condition, right, dense hints, hints)``: ``"on"``, the
+    paper's modified pair (:func:`~monobino.simulate.modified_right.modified_pair`, as training builds it)
+    with ``config.pipeline.hint_fraction`` of its hints; ``"off"``, the passive pair without hints.
+    Images (H, W) float32 in [0, 1]; hints (H, W) float32 pixels, NaN = none."""
+    gt = sample.disparity
+    passive = rgb_to_grey(sample.right)
+    speckled, dense = modified_pair(passive, gt, seed, modify)
+    hints = sample_hints(dense, config.pipeline.hint_fraction, seed, config.pipeline.hint_grid)
+    none = np.full_like(gt, np.nan)
+    return [("on", speckled, dense, hints), ("off", passive, none, none)]
+
+
 def evaluate_sample(sample: StereoSample, config: EvaluationConfig, seed: int, modify: ModifyConfig = ModifyConfig(),
                     maps_dir: Path | None = None) -> dict:
     """Metric sums of one sample: ``{"on" (modified) / "off" (passive): {method: {subset: sums}}}``.
@@ -42,14 +56,9 @@ def evaluate_sample(sample: StereoSample, config: EvaluationConfig, seed: int, m
     range (:attr:`StereoSample.num_disparities`): never a range read off the ground truth.
     """
     gt = sample.disparity
-    passive = rgb_to_grey(sample.right)
-    dense = degrade_like_msl(gt, seed)
-    hints = sample_hints(dense, config.pipeline.hint_fraction, seed, config.pipeline.hint_grid)
-    none = np.full_like(gt, np.nan)
     nd = disparity_range(config.num_disparities or sample.num_disparities)
     out: dict = {}
-    for cond, right, cond_dense, cond_hints in (("on", modify_right(passive, gt, seed, modify), dense, hints),
-                                                ("off", passive, none, none)):
+    for cond, right, cond_dense, cond_hints in sample_conditions(sample, config, seed, modify):
         out[cond] = {}
         no_hint = ~np.isfinite(cond_hints)
         for method in config.methods:

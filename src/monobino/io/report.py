@@ -29,6 +29,13 @@ th { background: #f3f3f3; } td:first-child, th:first-child { text-align: left; }
 """
 """The reports' stylesheet (inline, so a page is one file)."""
 
+_ERRORS = """<script>
+// Counts script errors and resources that fail to load, from the start, on the page's root element.
+window.addEventListener("error", () => {
+  const d = document.documentElement.dataset; d.pageErrors = (+d.pageErrors || 0) + 1;
+}, true);
+</script>"""
+
 _CHECK = """
 <script>
 // Marks the page once every image has loaded (or failed), so a headless browser can check it.
@@ -108,7 +115,7 @@ def colour_bar_uri(vmin: float, vmax: float, label: str, width: int = 420) -> st
 
 def _page(title: str, body: str) -> str:
     return (f"<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-            f"<style>{STYLE}</style></head><body>\n<h1>{html.escape(title)}</h1>\n{body}\n{_CHECK}</body></html>\n")
+            f"<style>{STYLE}</style>{_ERRORS}</head><body>\n<h1>{html.escape(title)}</h1>\n{body}\n{_CHECK}</body></html>\n")
 
 
 def _figure(uri: str, caption: str, bar: str | None = None, cls: str = "panel") -> str:

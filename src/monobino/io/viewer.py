@@ -78,6 +78,7 @@ def view_result(result: Path, host: str = "127.0.0.1", port: int = 8080, seconds
             server.scene.add_camera_frustum(f"/{name}", fov=2 * math.atan(h / 2 / cam.fy), aspect=w / h, scale=0.08,
                                             wxyz=SO3.from_matrix(T[:3, :3]).wxyz, position=T[:3, 3],
                                             color=(220, 60, 60) if name == "rgb" else (60, 60, 220), thickness=0.004)
+    server.on_client_connect(lambda client: print(f"a browser connected: sent it {len(points)} points", flush=True))
     # viser moves to the next free port when the one asked for is taken: name the one it serves.
     served = server.get_port()
     moved = f" (port {port} was taken)" if served != port else ""

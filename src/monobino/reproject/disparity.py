@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from monobino.rig.rectify import Rectification
+
 MIN_DEPTH_M = 0.5
 """Nearest depth searched by default, metres: the one default of structured light, stereo and
 space-time (a Kinect-class device starts at about 0.5 m)."""
@@ -48,3 +50,8 @@ def disparity_range(max_disparity_px: float) -> int:
     if not np.isfinite(max_disparity_px) or max_disparity_px <= 0:
         raise ValueError(f"max_disparity_px: must be a positive number, got {max_disparity_px}")
     return int(np.ceil(max_disparity_px / 16.0 - 1e-9) * 16)
+
+
+def rig_disparity_range(rect: Rectification, min_depth_m: float = MIN_DEPTH_M) -> int:
+    """The stereo search range of a rig: disparities down to ``min_depth_m`` (eq. 2), a multiple of 16."""
+    return disparity_range(float(depth_to_disparity(min_depth_m, rect.baseline_m, rect.focal_px)))

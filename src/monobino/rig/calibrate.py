@@ -15,14 +15,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import cv2
 import numpy as np
 
 from monobino.errors import MonobinoError
 from monobino.rig.camera import PinholeCamera
-from monobino.rig.rig import Rig
 
 MIN_VIEWS = 6
 """Fewest checkerboard views seen by both cameras that calibrate a pair."""
@@ -250,58 +248,3 @@ def projector_centre(speckles: list[np.ndarray], planes: list[tuple[np.ndarray, 
         raise MonobinoError(f"calibrate: the speckle shifts between {', '.join(names)} do not fit flat walls and a "
                             f"fixed projector (median residual {rms:.2f} px): a wall is not flat, or the device moved")
     return best.x
-
-
-def calibrate_folder(folder: Path, board: BoardConfig) -> tuple[Rig, np.ndarray, CalibrationReport]:
-    """A rig and its reference image from a calibration folder (layout: :mod:`monobino.simulate.calibration`).
-
-    Returns:
-        The rig, the reference image ((H, W) float32, the first wall's speckle image, or the mean of
-        its several: a reference averaged over frames has less noise) and the report.
-    """
-    from monobino.io.images import read_image
-
-    folder = Path(folder)
-    report = CalibrationReport()
-    stereo, walls = folder / "stereo", folder / "walls"
-    if not stereo.is_dir():
-        raise MonobinoError(f"{stereo}: missing (checkerboard views: stereo/rgb_NN.png and stereo/ir_NN.png)")
-    views = []
-    for rgb_path in sorted(stereo.glob("rgb_*.png")):
-        ir_path = stereo / rgb_path.name.replace("rgb_", "ir_", 1)
-        if not ir_path.exists():
-            raise MonobinoError(f"{ir_path}: missing (the IR image of {rgb_path.name})")
-        u8 = [np.rint(255 * read_image(p, grey=True)).astype(np.uint8) for p in (rgb_path, ir_path)]
-        # Each camera keeps one size over all its views (the RGB and IR cameras may differ).
-        for img, path, first in zip(u8, (rgb_path, ir_path), views[0][1:] if views else u8):
-            if img.shape != first.shape:
-                raise MonobinoError(f"{path}: {img.shape[1]}x{img.shape[0]}, the camera's other views are "
-                                    f"{first.shape[1]}x{first.shape[0]}")
-        views.append((rgb_path.stem.removeprefix("rgb_"), *u8))
-    if not views:
-        raise MonobinoError(f"{stereo}: no rgb_NN.png images")
-    rgb, ir, T_ir_from_rgb = calibrate_cameras(views, board, report)
-    wall_dirs = sorted(p for p in walls.iterdir() if p.is_dir()) if walls.is_dir() else []
-    if len(wall_dirs) < 2:
-        raise MonobinoError(f"{walls}: {len(wall_dirs)} walls; at least two (NAME/board.png and NAME/speckle.png each) "
-                            "at different distances are needed, the first being the reference wall")
-    planes, speckles = [], []
-    for d in wall_dirs:
-        shots = sorted(d.glob("speckle*.png"))  # speckle.png, or several (speckle_00.png, ...): averaged
-        if not (d / "board.png").exists() or not shots:
-            raise MonobinoError(f"{d / ('board.png' if shots else 'speckle.png')}: missing")
-        n, z, rms = wall_plane(np.rint(255 * read_image(d / "board.png", grey=True)).astype(np.uint8), ir, board, str(d))
-        report.walls[d.name] = {"distance_m": round(z, 5), "tilt_deg": round(float(np.degrees(np.arccos(n[2]))), 3),
-                                "pnp_rms_px": round(rms, 4), "speckle_images": len(shots)}
-        planes.append((n, n[2] * z))
-        images = [read_image(p, grey=True) for p in shots]
-        for p, img in zip(shots, images):
-            if img.shape != (ir.height, ir.width):
-                raise MonobinoError(f"{p}: {img.shape[1]}x{img.shape[0]}, the IR camera's views are {ir.width}x{ir.height}")
-        speckles.append(np.mean(images, axis=0).astype(np.float32))
-    c = projector_centre(speckles, planes, ir, [d.name for d in wall_dirs], report)
-    T_projector_from_ir = np.eye(4)
-    T_projector_from_ir[:3, 3] = -c  # the projector's axes taken parallel to the IR camera's
-    n0, d0 = planes[0]
-    rig = Rig(rgb, ir, T_ir_from_rgb, T_projector_from_ir, float(d0 / n0[2]), reference_normal=n0)
-    return rig, speckles[0], report

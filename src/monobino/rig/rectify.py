@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from monobino.cache import BoundedCache
 from monobino.rig.rig import Rig
 
 
@@ -148,7 +149,7 @@ class Rectification:
         return (z_rect * (ray @ self.R_rect_from_rgb[:, 2])).astype(np.float32)
 
 
-_CACHE: dict[bytes, Rectification] = {}
+_CACHE: BoundedCache[Rectification] = BoundedCache(8)
 
 
 def _fingerprint(rig: Rig) -> bytes:
@@ -190,12 +191,7 @@ def rectification(rig: Rig) -> Rectification:
     rig with the IR camera on the left gets a mirrored grid (see :class:`Rectification`). The
     result is a device constant: it is computed once per rig geometry and reused.
     """
-    key = _fingerprint(rig)
-    if key not in _CACHE:
-        if len(_CACHE) >= 8:
-            _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = _rectification(rig)
-    return _CACHE[key]
+    return _CACHE.get(_fingerprint(rig), lambda: _rectification(rig))
 
 
 def _rectification(rig: Rig) -> Rectification:

@@ -1,7 +1,8 @@
 """Ray-cast indoor scenes through a rig into capture folders, with exact ground truth."""
 
 from monobino.simulate.pattern import DotPattern, make_pattern
-from monobino.simulate.render import SimConfig, simulate_capture
+from monobino.simulate.config import SimConfig
+from monobino.simulate.render import simulate_capture
 from monobino.simulate.scene import Scene, SceneConfig, plane_scene, random_scene
 
 __all__ = [

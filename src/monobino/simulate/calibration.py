@@ -19,7 +19,8 @@ from monobino.io.images import write_image
 from monobino.rig import PinholeCamera, Rig
 from monobino.rig.calibrate import BoardConfig
 from monobino.rig.rig import transform_points
-from monobino.simulate.render import SimConfig, render_reference
+from monobino.simulate.config import SimConfig
+from monobino.simulate.render import render_reference
 from monobino.simulate.sensor import camera_noise
 
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from monobino.errors import MonobinoError, check_image, check_same_size
+from monobino.reproject import degrade_like_msl
 from monobino.simulate.speckles import splat
 
 
@@ -77,3 +78,22 @@ def modify_right(right: np.ndarray, disparity: np.ndarray, seed: int, config: Mo
     splat(speckles, xr[ok], y[ok], amp, config.dot_sigma_px)
     out = right + (speckles[..., None] if right.ndim == 3 else speckles)
     return np.clip(out, 0, 1).astype(right.dtype)
+
+
+def modified_pair(passive: np.ndarray, disparity: np.ndarray, seed: int, config: ModifyConfig = ModifyConfig(),
+                  hint_seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's "modified" pair, as training and evaluation both build it: the speckled right image
+    and the dense hints a structured-light sensor would have given (the GT degraded like its output).
+
+    Args:
+        passive: (H, W) float32 in [0, 1], the right image as it is (grey, as the IR camera sees it).
+        disparity: (H, W) float32 GT of the left view, pixels, NaN = unknown.
+        seed: the dots' seed (:func:`modify_right`).
+        config: the dots.
+        hint_seed: the hints' seed (:func:`monobino.reproject.degrade_like_msl`); None: ``seed``.
+
+    Returns:
+        ``speckled`` (H, W) float32 in [0, 1] and ``hints`` (H, W) float32 disparity, pixels, NaN = none.
+    """
+    return (modify_right(passive, disparity, seed, config),
+            degrade_like_msl(disparity, seed if hint_seed is None else hint_seed))

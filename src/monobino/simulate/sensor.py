@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import cv2
 import numpy as np
 
 from monobino.rig import Rig
-
-if TYPE_CHECKING:
-    from monobino.simulate.render import SimConfig
+from monobino.simulate.config import SimConfig
 
 
 def resolution_scale(rig: Rig) -> float:

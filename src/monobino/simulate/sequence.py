@@ -14,7 +14,8 @@ from monobino.atomic import atomic_output_dir
 from monobino.io.capture import Capture, read_capture, write_capture
 from monobino.io.images import read_image, rgb_to_grey, write_image
 from monobino.simulate.pattern import DotPattern, make_pattern
-from monobino.simulate.render import SimConfig, scene_views, simulate_capture
+from monobino.simulate.config import SimConfig
+from monobino.simulate.render import scene_views, simulate_capture
 from monobino.simulate.sensor import camera_noise
 from monobino.simulate.speckles import dot_hits, splat_dots
 from monobino.simulate.scene import random_scene

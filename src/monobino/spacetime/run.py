@@ -12,7 +12,7 @@ from monobino.evaluation.metrics import disparity_metrics
 from monobino.atomic import atomic_output_dir, atomic_write_text
 from monobino.io.images import write_depth_png, write_image, write_pfm
 from monobino.io.preview import colorize, error_map
-from monobino.pipeline import rig_disparity_range
+from monobino.reproject import rig_disparity_range
 from monobino.reproject import disparity_to_depth
 from monobino.rig import rectification
 from monobino.simulate.sequence import read_sequence
@@ -42,6 +42,8 @@ def run_spacetime(capture_dir: Path, out: Path, frames: int | None = None, cfg: 
         write_pfm(tmp / "disparity.pfm", disp)
         write_depth_png(tmp / "depth.png", depth)
         write_image(tmp / "disparity_preview.png", colorize(disp))
+        # How well each pixel's best match correlates: the ZNCC × 255, negative ones as 0.
+        write_image(tmp / "score.png", np.clip(np.nan_to_num(rect.to_original_rgb(res.score), nan=0.0), 0, 1))
         if gt is not None:
             m = disparity_metrics(disp, gt, missing="skip")
             summary |= {"bad_0_5": m.bad_0_5, "bad_1": m.bad_1, "epe": m.epe,

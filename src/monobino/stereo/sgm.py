@@ -12,11 +12,8 @@ paths from above and the two along the row; up: the three from below), never sto
 Images above ``GuidedSGMConfig.coarse_above_px`` (640×480 and larger) are matched coarse to fine,
 as tSGM does: the whole range at half size (recursively), then at full size each pixel searches only
 :data:`BAND` disparities, from twice the smallest to twice the largest coarse answer around it, and
-keeps an answer only where the coarse level had one. At 1280×960 with 208 disparities that is
-~0.55 s instead of 1.1 s and 0.04 GB of path sums instead of 0.5 GB. Chosen on simulated rooms of
-the training seeds (1000–1007): fewer wrong answers (11% of the pixels instead of 20% at
-1280×960, 13% instead of 20% at 640×480) and a better filled result (Bad2 52.8 vs 55.4% and 46.9 vs
-50.1%, projector on and off together).
+keeps an answer only where the coarse level had one: half the time and a tenth of the memory of
+the full search, with fewer wrong answers (docs/decisions.md).
 """
 
 from __future__ import annotations
@@ -34,6 +31,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
+from monobino.cache import BoundedCache
 from monobino.errors import MonobinoError, check_image, check_same_size
 from monobino.stereo.gsm import GSMConfig
 
@@ -45,7 +43,7 @@ class GuidedSGMConfig:
     census_radius: int = 3
     """Census window half-size (7×7 by default)."""
     block: int = 5
-    """Census costs are averaged over a block×block box before aggregation (1 = off)."""
+    """Census costs are averaged over a block×block box before aggregation, pixels, odd (1 = off)."""
     p1: float = 0.4
     """Penalty for a 1-pixel disparity step between neighbours."""
     p2: float = 3.0
@@ -70,9 +68,7 @@ class GuidedSGMConfig:
     drop_border: bool = True
     """Drop a match whose cost window (census radius plus half the block) reaches past the right
     image's left edge: there the window sees replicated border pixels, and such matches are often
-    wrong. (On generated data, Bad2 of ``msl+guided-sgm+fill`` without → with the check, guided by the
-    10% hint sample: 20 training rooms 12.39 → 10.96% with the projector on, 69.08 → 68.47% off;
-    24 procedural pairs 10.36 → 9.70% passive, 13.43 → 13.19% speckled.)"""
+    wrong."""
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
@@ -516,7 +512,7 @@ def _bands(coarse: np.ndarray, shape: tuple[int, int], nk: int, nd: int, margin:
     return np.clip(lo, 0, max(nd - nk, 0)).astype(np.int32)
 
 
-_BUFFERS: dict = {}
+_BUFFERS: BoundedCache[np.ndarray] = BoundedCache(4)
 _BUFFER_LOCK = threading.Lock()
 
 
@@ -529,11 +525,7 @@ def _path_sum_buffer(shape: tuple[int, ...]):
         yield np.empty(shape, np.int16)
         return
     try:
-        if shape not in _BUFFERS:
-            if len(_BUFFERS) >= 4:
-                _BUFFERS.clear()
-            _BUFFERS[shape] = np.empty(shape, np.int16)
-        yield _BUFFERS[shape]
+        yield _BUFFERS.get(shape, lambda: np.empty(shape, np.int16))
     finally:
         _BUFFER_LOCK.release()
 
@@ -568,6 +560,8 @@ def guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: i
         raise MonobinoError(f"sgm.census_radius: at most 3 (64-bit codes), got {r}")
     if not 1 <= num_disparities <= 1024:
         raise ValueError(f"num_disparities: must be in 1..1024, got {num_disparities}")
+    if config.block < 1 or config.block % 2 == 0:
+        raise MonobinoError(f"sgm.block: an odd box side of at least 1 pixel, got {config.block}")
     if not 0 <= config.p1 <= config.p2 or config.gsm.lam < 1 or \
             8 * max(COST_SCALE * (1 + config.p2), (config.gsm.lam - 1) * COST_SCALE) > 32767:
         raise MonobinoError(f"sgm.p1, sgm.p2, sgm.gsm.lam: the 8-path sums must fit int16 (0 <= p1 <= p2 <= 12.6, "
@@ -606,7 +600,7 @@ def _match(left, right, nd, hints, config, lo):
     r = config.census_radius
     nbits = (2 * r + 1) ** 2 - 1
     cl, cr = _census(left, r), _census(right, r)
-    br = max(config.block, 1) // 2
+    br = config.block // 2
     mult = np.int32(round(COST_SCALE / ((2 * br + 1) ** 2 * nbits) * 65536))
     half = np.int16(nbits // 2)
     lam, sigma = np.float32(config.gsm.lam), np.float32(config.gsm.sigma)

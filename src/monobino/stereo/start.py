@@ -12,7 +12,7 @@ import numpy as np
 
 from monobino.stereo.fill import fill_holes
 from monobino.stereo.networks.config import PSMNetConfig, RAFTStereoConfig
-from monobino.stereo.sgbm import sgbm_disparity
+from monobino.stereo.sgbm import SGBMConfig, sgbm_disparity
 from monobino.stereo.sgm import GuidedSGMConfig, guided_sgm_disparity
 from monobino.structured_light.detect import repair_dots
 
@@ -21,9 +21,8 @@ MIN_HINT_DENSITY = 0.2
 
 MIN_DOTS_SHARE = 0.001
 """The fusion takes the right image to carry the projector's dots where at least this share of the
-pixels has structured light. Over 100 simulated training rooms (seeds 1000–1099, 640×480) the
-structured light answers on at most 0.024% of a projector-off frame and on at least 0.41% of a
-projector-on one; this lies between. (The structured light's own test, for its weak matches, is
+pixels has structured light: between what it finds in a projector-off frame and in a projector-on
+one. (The structured light's own test, for its weak matches, is
 :attr:`monobino.structured_light.MSLConfig.weak_frame_share`.)"""
 
 START_MATCHERS = ("sgbm", "guided-sgm")
@@ -32,15 +31,13 @@ START_MATCHERS = ("sgbm", "guided-sgm")
 
 def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: int,
                              dense_hints: np.ndarray | None = None, hints: np.ndarray | None = None,
-                             sgm: GuidedSGMConfig = GuidedSGMConfig(), dense_guidance: bool = True,
-                             guide: np.ndarray | None = None, dot_repair_px: int = 0, return_margin: bool = False):
+                             sgm: GuidedSGMConfig = GuidedSGMConfig(), guide: np.ndarray | None = None,
+                             dot_repair_px: int = 0, return_margin: bool = False):
     """Classical fusion (method ``msl+guided-sgm``): the structured light's ``d'_m`` where it answers,
     guided SGM everywhere else; plain SGM where neither is given (projector off).
 
-    Guided SGM is guided by all of ``d'_m`` (``dense_guidance``), not only by the sparse hints: on
-    generated data that cut Bad2 of ``msl+guided-sgm+fill`` from 10.96 to 10.20% (20 training rooms,
-    projector on) and from 13.15 to 10.05% (24 procedural pairs with the paper's speckles) against
-    the 10% sample that ``guided-sgm`` and the networks get.
+    Guided SGM is guided by all of ``d'_m`` and ``hints`` where it has none, not only by the sparse
+    sample that ``guided-sgm`` and the networks get (why: docs/decisions.md).
 
     Args:
         left: (H, W) float32 in [0, 1], rectified left image (RGB as grey).
@@ -49,13 +46,9 @@ def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparitie
         dense_hints: (H, W) float32 dense ``d'_m`` in the rectified left view, pixels, NaN = none.
         hints: (H, W) float32 sparse hints for guided SGM, pixels, NaN = none.
         sgm: guided SGM's settings.
-        dense_guidance: guide SGM by ``dense_hints``, and by ``hints`` where it has none (the
-            pipeline's hints are a sample of it; other hints, e.g. from GT, add to it); False: by
-            ``hints`` only.
-        guide: (H, W) float32 disparity, pixels, NaN = none: guides SGM (with ``dense_guidance``
-            and ``dense_hints``) where given, beyond ``dense_hints``, but is never an answer itself: the structured
-            light's weak matches as well (:attr:`monobino.structured_light.MSLResult.guide_depth_m`).
-            On 20 training rooms (seeds 1020–1039) Bad2 13.47 → 9.09% with the projector on.
+        guide: (H, W) float32 disparity, pixels, NaN = none: guides SGM (with ``dense_hints``) where
+            given, beyond ``dense_hints``, but is never an answer itself: the structured light's weak
+            matches (:attr:`monobino.structured_light.MSLResult.guide_depth_m`).
         dot_repair_px: where the right image carries the projector's dots (at least
             :data:`MIN_DOTS_SHARE` of the pixels have ``dense_hints``), SGM matches it with the dots
             painted over by a grey opening with a disc of this diameter, pixels
@@ -68,7 +61,7 @@ def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparitie
         (:func:`monobino.stereo.sgm.guided_sgm_disparity`).
     """
     sgm_guide = hints
-    if dense_guidance and dense_hints is not None:
+    if dense_hints is not None:
         dense = dense_hints if guide is None else np.where(np.isfinite(dense_hints), dense_hints, guide)
         sgm_guide = dense if hints is None else np.where(np.isfinite(dense), dense, hints)
     if dot_repair_px > 0 and dense_hints is not None and np.isfinite(dense_hints).mean() >= MIN_DOTS_SHARE:
@@ -84,7 +77,7 @@ def msl_guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparitie
 def classical_start(left: np.ndarray, right: np.ndarray, num_disparities: int,
                     dense_hints: np.ndarray | None = None, hints: np.ndarray | None = None,
                     matcher: str = "sgbm", sgm: GuidedSGMConfig = GuidedSGMConfig(), guide: np.ndarray | None = None,
-                    dot_repair_px: int = 0) -> tuple[np.ndarray, np.ndarray]:
+                    dot_repair_px: int = 0, sgbm: SGBMConfig = SGBMConfig()) -> tuple[np.ndarray, np.ndarray]:
     """The starting disparity of a classical-start network.
 
     Args:
@@ -99,6 +92,7 @@ def classical_start(left: np.ndarray, right: np.ndarray, num_disparities: int,
         sgm: guided SGM's settings.
         guide, dot_repair_px: as :func:`msl_guided_sgm_disparity` (``guided-sgm`` only), so that the
             start is the classical fusion as the pipeline runs it.
+        sgbm: OpenCV SGBM's settings (``sgbm`` only).
 
     Returns:
         start: (H, W) float32 disparity, pixels, 0 only on rows where nothing answered; valid:
@@ -112,17 +106,17 @@ def classical_start(left: np.ndarray, right: np.ndarray, num_disparities: int,
     elif dense_hints is not None and np.isfinite(dense_hints).mean() >= MIN_HINT_DENSITY:
         base = dense_hints
     else:
-        base = sgbm_disparity(left, right, num_disparities)
+        base = sgbm_disparity(left, right, num_disparities, sgbm)
     return np.nan_to_num(fill_holes(base), nan=0.0), np.isfinite(base)
 
 
 def network_start(config: RAFTStereoConfig | PSMNetConfig, left: np.ndarray, right: np.ndarray, num_disparities: int,
                   dense_hints: np.ndarray | None = None, hints: np.ndarray | None = None,
                   sgm: GuidedSGMConfig = GuidedSGMConfig(), guide: np.ndarray | None = None,
-                  dot_repair_px: int = 0) -> tuple[np.ndarray | None, np.ndarray | None]:
+                  dot_repair_px: int = 0, sgbm: SGBMConfig = SGBMConfig()) -> tuple[np.ndarray | None, np.ndarray | None]:
     """:func:`classical_start` as a network's config asks for it (``start``, ``start_matcher``), or
     ``(None, None)`` for a network that starts from zero. Arguments as :func:`classical_start`."""
-    if getattr(config, "start", "zero") != "classical":
+    if config.start != "classical":
         return None, None
-    return classical_start(left, right, num_disparities, dense_hints, hints,
-                           getattr(config, "start_matcher", "sgbm"), sgm, guide, dot_repair_px)
+    return classical_start(left, right, num_disparities, dense_hints, hints, config.start_matcher, sgm, guide,
+                           dot_repair_px, sgbm)

@@ -19,6 +19,7 @@ import cv2
 import numba as nb
 import numpy as np
 
+from monobino.cache import BoundedCache
 from monobino.errors import MonobinoError, MonobinoWarning, check_image, check_same_size
 from monobino.reproject.disparity import MIN_DEPTH_M
 from monobino.rig import Rig
@@ -26,7 +27,7 @@ from monobino.structured_light.depth import depth_to_msl_disparity
 from monobino.structured_light.detect import detect_dots, dot_density
 from monobino.structured_light.match import block_match, pad_reference
 
-_REFERENCE_CACHE: dict = {}
+_REFERENCE_CACHE: BoundedCache[PreparedReference] = BoundedCache(4)
 MIN_REFERENCE_DOTS = 100
 """Fewest projector dots the reference image must show for structured light to run (a projector
 casts thousands); with fewer, structured light is off and the stereo matchers run alone."""
@@ -59,15 +60,11 @@ class MSLConfig:
     """Largest accepted Hamming cost, as a fraction of the window."""
     uniqueness: float = 0.2
     """Second-best cost (away from the best's neighbours) must exceed the best by this fraction of
-    itself. Calibrated on simulated rooms (seeds 1000–1005, both presets): with 0.2, 0.7% (1280×960)
-    and 0.4% (640×480) of the reported pixels are off by more than 1 px; matches with a margin below
-    0.1 are wrong 40–60% of the time, above 0.5 under 0.1%."""
+    itself (calibrated on simulated training rooms: docs/decisions.md)."""
     weak_uniqueness: float = 0.05
     """Matches whose margin is between this and ``uniqueness`` are not reported, but guide stereo
-    (:attr:`MSLResult.guide_depth_m`), which checks them against the image pair: on simulated
-    training rooms (seeds 1020–1039, 640×480) 8.1% of them are off by more than 1 px (2–26% per
-    room), and as a guide they cut Bad2 of ``msl+guided-sgm+fill`` from 13.47 to 9.09% with the
-    projector on. At or above ``uniqueness``: no guide."""
+    (:attr:`MSLResult.guide_depth_m`), which checks them against the image pair. At or above
+    ``uniqueness``: no guide."""
     weak_frame_share: float = 0.02
     """The guide is only made where at least this share of the pixels holds reported matches (the
     projector's dots are seen in the frame): a frame without dots (projector off, washed out) still
@@ -324,8 +321,10 @@ def prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig = MSLCo
     key = (zlib.crc32(np.ascontiguousarray(reference).view(np.uint8)), reference.shape, reference.dtype.str,
            rig.ir.K.tobytes(), rig.ir.D.tobytes(), rig.T_projector_from_ir.tobytes(), rig.reference_distance_m,
            np.asarray(rig.reference_normal, float).tobytes(), config, min_depth_m)
-    if key in _REFERENCE_CACHE:
-        return _REFERENCE_CACHE[key]
+    return _REFERENCE_CACHE.get(key, lambda: _prepare_reference(reference, rig, config, min_depth_m))
+
+
+def _prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig, min_depth_m: float) -> PreparedReference:
     ref = np.ascontiguousarray(reference, dtype=np.float32)
     if rig.ir.has_distortion:
         ref = cv2.undistort(ref, rig.ir.K, rig.ir.D)
@@ -359,9 +358,6 @@ def prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig = MSLCo
         padded = pad_reference(ref_b, ct_min, cn, win // 2)
         prep = PreparedReference(level, win // 2, ct_min, cn, padded, float(spacing), H, back, z_factor, inv, f_b,
                                  True, geo.size if H is not None else None, frame)
-    if len(_REFERENCE_CACHE) >= 4:
-        _REFERENCE_CACHE.pop(next(iter(_REFERENCE_CACHE)))
-    _REFERENCE_CACHE[key] = prep
     return prep
 
 

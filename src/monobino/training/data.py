@@ -4,7 +4,7 @@ on the fly, mixed as the paper's O / M / OM, with structured-light or GT hints f
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,31 +15,22 @@ from monobino.errors import MonobinoError
 from monobino.io.capture import Capture, find_captures, read_capture
 from monobino.io.images import rgb_to_grey
 from monobino.pipeline import PipelineConfig, msl_hints
-from monobino.reproject import degrade_like_msl, sample_hints
+from monobino.reproject import sample_hints
 from monobino.rig import rectification
 from monobino.rig.presets import PRESETS, preset
 from monobino.rig.rigfile import load_rig
-from monobino.simulate.modified_right import ModifyConfig, modify_right
-from monobino.simulate.render import SimConfig, render_reference, simulate_capture
+from monobino.simulate.modified_right import ModifyConfig, modified_pair
+from monobino.simulate.config import SimConfig
+from monobino.simulate.render import render_reference, simulate_capture
 from monobino.stereo.start import classical_start
 from monobino.structured_light import MSLConfig
 from monobino.training.augment import augment_pair
 from monobino.training.config import AugmentConfig, HintConfig
+from monobino.training.pair import TrainingPair
+from monobino.training.procedural import ProceduralConfig, ProceduralSource, load_photos
 
 MIXES = {"O": ("passive",), "M": ("speckled",), "OM": ("passive", "speckled")}
 """The paper's data mixes: which right image a training pair uses (O: projector off, M: speckles)."""
-
-
-@dataclass(eq=False)
-class TrainingPair:
-    """One rectified pair. ``left`` (H, W, 3); ``rights`` maps ``"passive"`` / ``"speckled"`` to (H, W)
-    images; ``disparity`` (H, W) GT pixels, NaN = unknown; ``msl_hints`` maps the same keys to the
-    dense structured-light hint disparity (NaN = none) computed from that right image."""
-
-    left: np.ndarray
-    rights: dict[str, np.ndarray]
-    disparity: np.ndarray
-    msl_hints: dict[str, np.ndarray]
 
 
 def pair_from_capture(capture: Capture, msl: MSLConfig = MSLConfig(), cache: Path | None = None) -> TrainingPair:
@@ -109,11 +100,10 @@ class DatasetSource:
             if s is None or s.disparity is None:
                 continue
             passive = rgb_to_grey(s.right)
-            seed = int(rng.integers(1 << 31))
-            speckled = modify_right(passive, s.disparity, seed, self.modify)
+            speckled, hints = modified_pair(passive, s.disparity, int(rng.integers(1 << 31)), self.modify)
             none = np.full(s.disparity.shape, np.nan, np.float32)
             return TrainingPair(s.left, {"passive": passive, "speckled": speckled}, s.disparity,
-                                {"passive": none, "speckled": degrade_like_msl(s.disparity, seed)})
+                                {"passive": none, "speckled": hints})
         raise MonobinoError(f"{self.dataset.root}: no readable sample with GT disparity found")
 
 
@@ -128,8 +118,6 @@ def open_source(spec: str, seed: int = 0, cache: Path | None = None, msl: MSLCon
 
     kind, _, rest = spec.partition(":")
     if kind == "procedural":
-        from monobino.training.procedural import ProceduralConfig, ProceduralSource, load_photos
-
         config = ProceduralConfig(photos=None if photos is None else str(photos))
         if rest:
             try:

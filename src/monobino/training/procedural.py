@@ -19,8 +19,8 @@ import cv2
 import numpy as np
 
 from monobino.errors import MonobinoError
-from monobino.reproject import degrade_like_msl
-from monobino.simulate.modified_right import modify_right
+from monobino.simulate.modified_right import modified_pair
+from monobino.training.pair import TrainingPair
 
 
 @dataclass(frozen=True)
@@ -201,14 +201,12 @@ def render_layers(rng: np.random.Generator, config: ProceduralConfig = Procedura
     return left, right, gt
 
 
-def procedural_pair(seed: int, config: ProceduralConfig = ProceduralConfig()):
-    """One procedural training pair (:class:`monobino.training.data.TrainingPair`), deterministic per seed.
+def procedural_pair(seed: int, config: ProceduralConfig = ProceduralConfig()) -> TrainingPair:
+    """One procedural training pair, deterministic per seed.
 
     ``rights`` holds ``"passive"`` and ``"speckled"`` (H, W) IR images; ``msl_hints["speckled"]`` is
     the GT degraded like structured-light output, ``msl_hints["passive"]`` is empty.
     """
-    from monobino.training.data import TrainingPair
-
     rng = np.random.default_rng(seed)
     left, right, gt = render_layers(rng, config)
     h, w = gt.shape
@@ -220,10 +218,11 @@ def procedural_pair(seed: int, config: ProceduralConfig = ProceduralConfig()):
     if blur > 0.3:
         passive = cv2.GaussianBlur(passive, (0, 0), blur)
         left = cv2.GaussianBlur(left, (0, 0), rng.uniform(0.3, 1.0))
-    speckled = modify_right(passive, gt, int(rng.integers(1 << 31)))
+    dots_seed = int(rng.integers(1 << 31))
+    speckled, hints = modified_pair(passive, gt, dots_seed, hint_seed=int(rng.integers(1 << 31)))
     none = np.full((h, w), np.nan, np.float32)
     return TrainingPair(left.astype(np.float32), {"passive": passive, "speckled": speckled}, gt,
-                        {"passive": none, "speckled": degrade_like_msl(gt, int(rng.integers(1 << 31)))})
+                        {"passive": none, "speckled": hints})
 
 
 class ProceduralSource:
@@ -232,5 +231,5 @@ class ProceduralSource:
     def __init__(self, seed: int, config: ProceduralConfig = ProceduralConfig()):
         self.seed, self.config = seed, config
 
-    def sample(self, rng: np.random.Generator):
+    def sample(self, rng: np.random.Generator) -> TrainingPair:
         return procedural_pair(self.seed + int(rng.integers(1 << 30)), self.config)

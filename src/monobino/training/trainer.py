@@ -137,7 +137,7 @@ def _data(cfg: TrainConfig, rank: int, step: int):
     stream_seed = cfg.seed * 1_000_003 + rank * 7919 + step
     sources = [open_source(s, stream_seed, cache, photos=cfg.photos) for s in cfg.data]
     dataset = StereoTrainingSet(sources, cfg.mix, cfg.hints, cfg.augment, stream_seed,
-                                start=cfg.network.start_matcher if getattr(cfg.network, "start", "zero") == "classical"
+                                start=cfg.network.start_matcher if cfg.network.start == "classical"
                                 else None)
     # Workers start from a fresh server process, not by fork: a process that already ran OpenMP
     # (torch's and numba's threads) cannot fork safely, and libgomp kills such a child.

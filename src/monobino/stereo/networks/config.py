@@ -97,6 +97,11 @@ class PSMNetConfig:
         return 16
 
     @property
+    def start(self) -> Literal["zero"]:
+        """Where the network starts (as :attr:`RAFTStereoConfig.start`): always from nothing."""
+        return "zero"
+
+    @property
     def max_disparity_px(self) -> float | None:
         """Largest disparity the soft-argmin can output, pixels."""
         return float(self.max_disparity - 1)

@@ -1,0 +1,81 @@
+"""One evaluation driver for capture folders and public datasets: per-sample sums cached as they are
+computed (resumable), pooled, written as ``results.json``, ``results.md`` and ``report.html``."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from monobino.atomic import atomic_write_text
+from monobino.evaluation.evaluate import EvaluationConfig
+from monobino.evaluation.tables import (CONDITIONS, DEPTH_EDGES, cached_sums, markdown_table, markdown_table1,
+                                        method_label, pool_by_depth, pool_sums, pool_table1, pool_trust,
+                                        trust_sections)
+from monobino.io.report import link_if_exists, write_evaluation_report
+from monobino.pipeline import DEFAULT_METHOD, check_method
+
+
+@dataclass(frozen=True)
+class EvaluationSamples:
+    """What an evaluation runs over, for :func:`evaluate_samples`."""
+
+    names: list[str]
+    """One per sample: the name of its cached sums and of its rows."""
+    compute: Callable[[int], dict | None]
+    """The metric sums of sample ``i`` (:func:`monobino.evaluation.evaluate.evaluate_capture`,
+    :func:`monobino.evaluation.stereo_pairs.evaluate_sample`); None: it cannot be scored (skipped)."""
+    kind: str
+    """``captures`` or ``samples``: the cache folder (``per_capture`` / ``per_sample``) and the list's
+    key in ``results.json``."""
+    intro: str
+    """The first paragraph of ``results.md``: what was evaluated and how it is scored."""
+    title: str
+    """The report's heading."""
+    summary: str
+    """The report's sentence on what was evaluated."""
+    map_name: Callable[[str, str, str], str]
+    """The error map's file name under ``error_maps/`` of (sample, method label, condition)."""
+
+
+def evaluate_samples(samples: EvaluationSamples, out_dir: Path, config: EvaluationConfig, key: dict,
+                     progress: bool = True) -> tuple[dict, str]:
+    """Score every sample (reusing the sums cached under ``out_dir`` with the same ``key``), pool them
+    and write ``results.json``, ``results.md`` and ``report.html`` to ``out_dir``.
+
+    Returns:
+        the pooled metrics and the markdown text.
+    """
+    for m in config.methods:
+        check_method(m, "--methods")
+    out_dir = Path(out_dir)
+    per_dir = out_dir / ("per_capture" if samples.kind == "captures" else "per_sample")
+    records, names = [], []
+    for i, name in enumerate(tqdm(samples.names, desc="evaluate", unit=samples.kind[:-1], disable=not progress)):
+        sums = cached_sums(per_dir / f"{name}.json", key, lambda i=i: samples.compute(i))
+        if sums is not None:
+            records.append(sums)
+            names.append(name)
+    pooled = pool_sums(records)
+    labels = tuple(method_label(m) for m in config.methods)
+    table1 = pool_table1(records)
+    trust = pool_trust(records, config.pipeline.min_confidence)
+    md = (samples.intro + "\n\nTable 2, all ground-truth pixels:\n\n" + markdown_table(pooled, "all", labels)
+          + "\n\nPixels without a hint:\n\n" + markdown_table(pooled, "no_hint", labels) + "\n"
+          + trust_sections(trust, labels, config.pipeline.min_confidence))
+    if table1:
+        md += ("\nTable 1, networks with the passive (ir_off) or speckled (ir) right image; guided networks get "
+               f"{100 * config.table1_gt_fraction:g}% of the GT pixels as hints:\n\n" + markdown_table1(table1) + "\n")
+    atomic_write_text(out_dir / "results.json", json.dumps(
+        {samples.kind: names, "metrics": pooled, "table1": table1, "min_confidence": config.pipeline.min_confidence,
+         "trust": trust}, indent=2))
+    atomic_write_text(out_dir / "results.md", md)
+    write_evaluation_report(
+        out_dir / "report.html", samples.title, samples.summary, pooled, labels, CONDITIONS,
+        [(n, pool_sums([r])) for n, r in zip(names, records)],
+        lambda n, m, c: link_if_exists(out_dir, f"error_maps/{samples.map_name(n, m, c)}"), table1,
+        pool_by_depth(records), DEPTH_EDGES, trust, config.pipeline.min_confidence, DEFAULT_METHOD)
+    return pooled, md
