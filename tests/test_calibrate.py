@@ -37,6 +37,7 @@ def calibration_dir(tmp_path_factory, true_rig):
     return out
 
 
+@pytest.mark.slow
 def test_calibration_recovers_the_rendered_rig(calibration_dir, true_rig):
     rig, reference, report = calibrate_folder(calibration_dir, BoardConfig())
     for cal, true in ((rig.rgb, true_rig.rgb), (rig.ir, true_rig.ir)):
@@ -99,6 +100,7 @@ def _copy(src, dst, views=None):
     return dst
 
 
+@pytest.mark.slow
 def test_calibrate_failures_are_one_line_errors(tmp_path, calibration_dir, true_rig, capsys):
     def fails(folder, *extra):
         capsys.readouterr()
@@ -130,6 +132,7 @@ def test_calibrate_failures_are_one_line_errors(tmp_path, calibration_dir, true_
     assert "stereo" in fails(tmp_path / "empty")
 
 
+@pytest.mark.slow
 def test_a_device_whose_cameras_have_their_own_sizes_calibrates(tmp_path):
     rig = preset("d415-quarter")  # RGB 480x270, IR 320x180, a rotated pair, the emitter 27 mm right
     render_calibration_set(rig, tmp_path / "calib", views=12, seed=3)

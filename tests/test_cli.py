@@ -60,6 +60,7 @@ def test_run_writes_aligned_outputs(tmp_path, tiny_capture_dir, tiny_capture, me
     assert (out.stat().st_mode & 0o777) == 0o777 & ~mask and ((out / "depth.png").stat().st_mode & 0o777) == 0o666 & ~mask
 
 
+@pytest.mark.slow
 def test_evaluate_writes_table_and_reuses_its_cache(tmp_path, tiny_capture_dir, capsys):
     root = tmp_path / "caps"
     shutil.copytree(tiny_capture_dir, root / tiny_capture_dir.name)
@@ -116,6 +117,7 @@ def _cli(*args):
     return subprocess.run([sys.executable, "-m", "monobino.cli", *args], capture_output=True, text=True)
 
 
+@pytest.mark.slow
 def test_bad_input_one_line_no_traceback_and_old_result_kept(tmp_path, tiny_capture_dir):
     out = tmp_path / "out"
     assert main(["run", str(tiny_capture_dir), "--out", str(out), "--method", "msl"]) == 0

@@ -228,6 +228,7 @@ def test_modify_command_is_resumable_and_keeps_the_layout(tmp_path):
     assert (dst / "A-perfect" / "im1.png").stat().st_mtime_ns == first and (dst / "B-perfect" / "im1.png").exists()
 
 
+@pytest.mark.slow
 def test_evaluate_runs_on_a_dataset_and_keys_samples_by_their_path(tmp_path, tiny_middlebury2014):
     # Two scenes with the same folder name in two sub-folders: two results, not one counted twice.
     out = tmp_path / "ev"

@@ -4,6 +4,7 @@ from dataclasses import replace
 
 import cv2
 import numpy as np
+import pytest
 import yaml
 
 from monobino.cli import main
@@ -27,6 +28,7 @@ def test_ideal_is_the_rig_file_and_writes_no_record(tmp_path):
     np.testing.assert_array_equal(read_capture(folder).ir, ref.ir)
 
 
+@pytest.mark.slow
 def test_typical_and_poor_render_a_device_that_differs_from_its_rig_file_by_the_stated_errors(tmp_path):
     nominal = preset("half")
     for name in ("typical", "poor"):

@@ -106,6 +106,7 @@ def _free_port() -> int:
 
 
 @needs_chromium
+@pytest.mark.slow
 def test_view_serves_a_page_the_browser_loads_then_stops(tmp_path, tiny_capture_dir):
     pytest.importorskip("viser")
     out = tmp_path / "out"

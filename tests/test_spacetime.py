@@ -25,6 +25,7 @@ def _score(disp, gt):
     return ok.sum() / np.isfinite(gt).sum(), (err > 0.5).mean(), (err > 2).mean()
 
 
+@pytest.mark.slow
 def test_more_frames_give_denser_and_more_accurate_ground_truth(sequence):
     gt = sequence.capture.gt.disparity
     cfg = SpacetimeConfig(num_disparities=128)
@@ -62,6 +63,7 @@ def test_sequence_round_trip_and_errors(tmp_path, sequence):
         spacetime_disparity(sequence.left, sequence.right[:, :10])
 
 
+@pytest.mark.slow
 def test_simulate_sequence_then_spacetime_command(tmp_path, tiny_rig_file, tiny_capture_dir):
     def cli(*args):
         return subprocess.run([sys.executable, "-m", "monobino.cli", *args], capture_output=True, text=True)

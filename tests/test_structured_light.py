@@ -220,6 +220,7 @@ _WALLS = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["full", "half"])
 def test_walls_dense_and_right_at_both_presets(name):
     from monobino.simulate.scene import plane_scene as plane

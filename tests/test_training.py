@@ -82,6 +82,7 @@ def test_mixes_pick_their_right_image_and_hints_follow_g(tiny_capture_dir, tmp_p
         StereoTrainingSet([source], "X", HintConfig(), STILL, 0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("preset", ["raft-tiny", "psmnet-tiny", "raft-small", "psmnet-small"])
 def test_a_short_training_run_lowers_the_loss(preset, tiny_capture_dir, tmp_path):
     cfg = dataclasses.replace(TRAIN_PRESETS[preset], out=tmp_path / "run", data=(str(tiny_capture_dir.parent),),
@@ -133,6 +134,7 @@ def test_training_and_evaluation_build_the_same_modified_pair(tiny_middlebury201
     assert np.abs(other - speckled).max() > 0.2  # another seed, other dots
 
 
+@pytest.mark.slow
 def test_training_resumes_from_its_checkpoint(tiny_capture_dir, tmp_path):
     cfg = dataclasses.replace(TRAIN_PRESETS["raft-tiny"], out=tmp_path / "run", data=(str(tiny_capture_dir.parent),),
                               steps=4, log_every=2, checkpoint_every=2, augment=STILL, threads=1, device="cpu")
@@ -172,6 +174,7 @@ def test_a_time_limit_stops_a_run_that_resumes_later(tiny_capture_dir, tmp_path)
     assert [r["step"] for r in _log(tmp_path / "run" / "log.csv")] == ["1", "2", "3", "4", "5"]
 
 
+@pytest.mark.slow
 def test_ddp_with_two_cpu_processes(tiny_capture_dir, tmp_path):
     torchrun = Path(sys.executable).with_name("torchrun")
     cmd = [str(torchrun), "--standalone", "--nproc_per_node", "2", "-m", "monobino.cli", "train", "raft-tiny",
@@ -216,6 +219,7 @@ def _ddp_gradients(rank: int, world: int, store: str, out: str) -> None:
     dist.destroy_process_group()
 
 
+@pytest.mark.slow
 def test_ddp_averages_gradients_so_every_rank_steps_alike(tmp_path):
     import torch.multiprocessing as mp
 
@@ -293,6 +297,7 @@ def test_photo_textures_come_from_a_folder_of_images_only(tmp_path):
         load_photos(str(tmp_path / "missing"))
 
 
+@pytest.mark.slow
 def test_a_short_run_on_procedural_pairs_learns_to_match(tmp_path, tiny_capture_dir):
     from monobino.stereo.networks import network_disparity
     from monobino.training.procedural import ProceduralConfig, procedural_pair

@@ -4,19 +4,51 @@ computed (resumable), pooled, written as ``results.json``, ``results.md`` and ``
 from __future__ import annotations
 
 import json
+import zlib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from tqdm import tqdm
 
 from monobino.atomic import atomic_write_text
-from monobino.evaluation.evaluate import EvaluationConfig
 from monobino.evaluation.tables import (CONDITIONS, DEPTH_EDGES, cached_sums, markdown_table, markdown_table1,
-                                        method_label, pool_by_depth, pool_sums, pool_table1, pool_trust,
+                                        method_key, method_label, pool_by_depth, pool_sums, pool_table1, pool_trust,
                                         trust_sections)
 from monobino.io.report import link_if_exists, write_evaluation_report
-from monobino.pipeline import DEFAULT_METHOD, check_method
+from monobino.pipeline import DEFAULT_METHOD, NETWORK_METHODS, PipelineConfig, check_method
+from monobino.stereo.confidence import MODEL_PATH as CONFIDENCE_MODEL
+
+
+@dataclass(frozen=True)
+class EvaluationConfig:
+    """What ``monobino evaluate`` runs."""
+
+    methods: tuple[str, ...] = ("sgbm", "sgbm+fill", "msl", "guided-sgm", "guided-sgm+fill",
+                                "msl+guided-sgm+fill") + NETWORK_METHODS[::-1]
+    """Methods (rows of the tables): names (``+fill``: a classical matcher with its holes filled
+    along the row, the dense peer of the networks) or network checkpoints (``*.pt``)."""
+    table1_gt_fraction: float = 0.05
+    """Table 1: share of the GT pixels given to guided networks as hints (the paper: 5%)."""
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    """Settings of the stages."""
+    error_maps: bool = True
+    """Write an error-map PNG per sample, method and projector state."""
+    num_disparities: int = 0
+    """Search range of the classical matchers on a public dataset, pixels (0: the dataset's own,
+    from its calibration file where it declares one, else the reader's default). Capture folders
+    take it from the rig and ``pipeline.min_depth_m``."""
+
+    def cache_key(self) -> dict:
+        """What the cached per-sample sums depend on (not where networks run)."""
+        return {"methods": [method_key(m) for m in self.methods], "pipeline": repr(replace(self.pipeline, device="cpu")),
+                "table1_gt_fraction": self.table1_gt_fraction, "num_disparities": self.num_disparities,
+                "confidence": f"{zlib.crc32(CONFIDENCE_MODEL.read_bytes()):08x}"}
+
+
+def missing_mode(method: str) -> str:
+    # Structured light is a sparse sensor: judged on the pixels it reports, with its density.
+    return "skip" if method == "msl" else "count"
 
 
 @dataclass(frozen=True)
@@ -31,12 +63,13 @@ class EvaluationSamples:
     kind: str
     """``captures`` or ``samples``: the cache folder (``per_capture`` / ``per_sample``) and the list's
     key in ``results.json``."""
-    intro: str
-    """The first paragraph of ``results.md``: what was evaluated and how it is scored."""
+    intro: Callable[[int], str]
+    """The first paragraph of ``results.md`` for the number of samples scored: what was evaluated
+    and how it is scored."""
     title: str
     """The report's heading."""
-    summary: str
-    """The report's sentence on what was evaluated."""
+    summary: Callable[[int], str]
+    """The report's sentence on what was evaluated, for the number of samples scored."""
     map_name: Callable[[str, str, str], str]
     """The error map's file name under ``error_maps/`` of (sample, method label, condition)."""
 
@@ -63,7 +96,7 @@ def evaluate_samples(samples: EvaluationSamples, out_dir: Path, config: Evaluati
     labels = tuple(method_label(m) for m in config.methods)
     table1 = pool_table1(records)
     trust = pool_trust(records, config.pipeline.min_confidence)
-    md = (samples.intro + "\n\nTable 2, all ground-truth pixels:\n\n" + markdown_table(pooled, "all", labels)
+    md = (samples.intro(len(names)) + "\n\nTable 2, all ground-truth pixels:\n\n" + markdown_table(pooled, "all", labels)
           + "\n\nPixels without a hint:\n\n" + markdown_table(pooled, "no_hint", labels) + "\n"
           + trust_sections(trust, labels, config.pipeline.min_confidence))
     if table1:
@@ -74,7 +107,7 @@ def evaluate_samples(samples: EvaluationSamples, out_dir: Path, config: Evaluati
          "trust": trust}, indent=2))
     atomic_write_text(out_dir / "results.md", md)
     write_evaluation_report(
-        out_dir / "report.html", samples.title, samples.summary, pooled, labels, CONDITIONS,
+        out_dir / "report.html", samples.title, samples.summary(len(names)), pooled, labels, CONDITIONS,
         [(n, pool_sums([r])) for n, r in zip(names, records)],
         lambda n, m, c: link_if_exists(out_dir, f"error_maps/{samples.map_name(n, m, c)}"), table1,
         pool_by_depth(records), DEPTH_EDGES, trust, config.pipeline.min_confidence, DEFAULT_METHOD)

@@ -3,21 +3,16 @@ pair (speckles on the right image) with hints from the GT degraded like structur
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
-from monobino.atomic import atomic_write_text
 from monobino.datasets.base import StereoDataset, StereoSample
-from monobino.evaluation.evaluate import EvaluationConfig, missing_mode
-from monobino.evaluation.tables import (CONDITIONS, cached_sums, markdown_table, method_label, pool_sums, pool_trust,
-                                        subset_sums, trust_sections, trust_sums)
+from monobino.evaluation.driver import EvaluationConfig, EvaluationSamples, evaluate_samples, missing_mode
+from monobino.evaluation.tables import method_label, subset_sums, trust_sums
 from monobino.io.images import rgb_to_grey, write_image
 from monobino.io.preview import error_map
-from monobino.io.report import link_if_exists, write_evaluation_report
-from monobino.pipeline import DEFAULT_METHOD, check_method, match_measured, rectified_confidence
+from monobino.pipeline import match_measured, rectified_confidence
 from monobino.reproject import disparity_range, sample_hints
 from monobino.simulate.modified_right import ModifyConfig, modified_pair
 
@@ -83,46 +78,26 @@ def evaluate_sample(sample: StereoSample, config: EvaluationConfig, seed: int, m
 
 def evaluate_dataset(dataset: StereoDataset, out_dir: Path, config: EvaluationConfig = EvaluationConfig(),
                      seed: int = 0, progress: bool = True) -> tuple[dict, str]:
-    """Evaluate every sample of ``dataset``; resumable like :func:`evaluate_folder`, each sample's sums
-    stored under its path relative to the dataset root. A broken sample is reported by path on
-    stderr and skipped."""
-    for m in config.methods:
-        check_method(m, "--methods")
+    """Evaluate every sample of ``dataset``; resumable like :func:`~monobino.evaluation.evaluate.evaluate_folder`,
+    each sample's sums stored under its path relative to the dataset root. A broken sample is skipped
+    (the reader reports it by path on stderr)."""
     out_dir = Path(out_dir)
-    per_dir = out_dir / "per_sample"
     maps_dir = out_dir / "error_maps" if config.error_maps else None
-    key = {**config.cache_key(), "seed": seed}
-    records, names = [], []
-    for i, f in enumerate(tqdm(dataset.files, desc="evaluate", unit="pair", disable=not progress)):
-        def compute(i: int = i) -> dict | None:
-            sample = next(dataset.samples_at([i]), None)
-            if sample is None or sample.disparity is None:
-                return None
-            return evaluate_sample(sample, config, seed + i, maps_dir=maps_dir)
 
-        sums = cached_sums(per_dir / f"{f.name}.json", key, compute)
-        if sums is not None:
-            records.append(sums)
-            names.append(f.name)
-    pooled = pool_sums(records)
-    labels = tuple(method_label(m) for m in config.methods)
-    trust = pool_trust(records, config.pipeline.min_confidence)
-    md = (f"Evaluated {len(names)} pairs of {dataset.kind} under {dataset.root}. Columns 'on' = modified (speckles "
-          f"added to the right image; hints: {100 * config.pipeline.hint_fraction:g}% of the GT degraded like "
-          "structured light, whose dense version is the 'msl' row), 'off' = the passive pair as it is. Pooled over "
-          "pixels; missing predictions count as 0 px.\n\n"
-          + markdown_table(pooled, "all", labels) + "\n\nPixels without a hint:\n\n"
-          + markdown_table(pooled, "no_hint", labels) + "\n"
-          + trust_sections(trust, labels, config.pipeline.min_confidence))
-    atomic_write_text(out_dir / "results.json", json.dumps({"samples": names, "metrics": pooled,
-                                                            "min_confidence": config.pipeline.min_confidence,
-                                                            "trust": trust}, indent=2))
-    atomic_write_text(out_dir / "results.md", md)
-    write_evaluation_report(
-        out_dir / "report.html", f"monobino evaluation: {dataset.kind} under {dataset.root}",
-        f"{len(names)} pairs; 'on' = speckle-modified right image with hints from degraded GT, 'off' = the passive "
-        "pair; pooled over pixels, missing predictions count as 0 px.",
-        pooled, labels, CONDITIONS, [(n, pool_sums([r])) for n, r in zip(names, records)],
-        lambda n, m, c: link_if_exists(out_dir, f"error_maps/{n}_{m}_{CONDITION_NAMES[c]}.png"),
-        trust=trust, min_confidence=config.pipeline.min_confidence, default=DEFAULT_METHOD)
-    return pooled, md
+    def compute(i: int) -> dict | None:
+        sample = next(dataset.samples_at([i]), None)
+        if sample is None or sample.disparity is None:
+            return None
+        return evaluate_sample(sample, config, seed + i, maps_dir=maps_dir)
+
+    samples = EvaluationSamples(
+        names=[f.name for f in dataset.files], compute=compute, kind="samples",
+        intro=lambda n: (f"Evaluated {n} pairs of {dataset.kind} under {dataset.root}. Columns 'on' = modified (speckles "
+               f"added to the right image; hints: {100 * config.pipeline.hint_fraction:g}% of the GT degraded like "
+               "structured light, whose dense version is the 'msl' row), 'off' = the passive pair as it is. Pooled "
+               "over pixels; missing predictions count as 0 px."),
+        title=f"monobino evaluation: {dataset.kind} under {dataset.root}",
+        summary=lambda n: (f"{n} pairs; 'on' = speckle-modified right image with hints from degraded GT, 'off' = the "
+                           "passive pair; pooled over pixels, missing predictions count as 0 px."),
+        map_name=lambda n, m, c: f"{n}_{m}_{CONDITION_NAMES[c]}.png")
+    return evaluate_samples(samples, out_dir, config, {**config.cache_key(), "seed": seed}, progress)
