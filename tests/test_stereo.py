@@ -70,7 +70,7 @@ def _reference_sgm(left, right, nd, config):
     integer costs, winner-take-all with uniqueness and the left-right check."""
     import cv2
 
-    from monobino.stereo.sgm import COST_SCALE, _census
+    from monobino.stereo.sgm.costs import COST_SCALE, _census
 
     h, w = left.shape
     r = config.census_radius
@@ -160,7 +160,8 @@ def test_a_hint_beyond_the_search_range_leaves_the_costs_flat():
     corruption that killed a training run's data worker)."""
     import cv2
 
-    from monobino.stereo.sgm import GuidedSGMConfig, _match
+    from monobino.stereo.sgm import GuidedSGMConfig
+    from monobino.stereo.sgm.match import _match
 
     rng = np.random.default_rng(4)
     left = cv2.GaussianBlur(rng.random((24, 48)).astype(np.float32), (0, 0), 1.2)
@@ -180,7 +181,8 @@ def test_a_hint_beyond_the_search_range_leaves_the_costs_flat():
 def test_band_matcher_with_the_whole_range_as_band_is_the_full_matcher():
     import cv2
 
-    from monobino.stereo.sgm import BAND, GuidedSGMConfig, _match
+    from monobino.stereo.sgm import BAND, GuidedSGMConfig
+    from monobino.stereo.sgm.match import _match
 
     rng = np.random.default_rng(5)
     left = cv2.GaussianBlur(rng.random((30, 60)).astype(np.float32), (0, 0), 1.2)
@@ -238,7 +240,7 @@ def test_coarse_to_fine_matches_like_the_full_matcher():
 
 
 def test_coarse_hints_keep_the_nearest_surface_and_drop_mixed_blocks():
-    from monobino.stereo.sgm import _pool_hints
+    from monobino.stereo.sgm.match import _pool_hints
 
     hints = np.full((4, 4), np.nan, np.float32)
     hints[0, 0], hints[1, 1] = 10.0, 11.0  # one surface: the nearer (larger) hint, halved
@@ -250,7 +252,8 @@ def test_coarse_hints_keep_the_nearest_surface_and_drop_mixed_blocks():
 def test_band_paths_equal_a_numpy_reference_with_bands_that_move():
     """Each pixel's band starts at its own disparity: a path step compares the disparities two
     neighbours' bands share, and reaches one outside the previous band only by the large step."""
-    from monobino.stereo.sgm import _DIRECTIONS, BAND, _band_sweeps, _p2_maps
+    from monobino.stereo.sgm import BAND
+    from monobino.stereo.sgm.paths import _DIRECTIONS, _band_sweeps, _p2_maps
 
     rng = np.random.default_rng(1)
     h, w = 9, 14
@@ -285,7 +288,7 @@ def test_band_paths_equal_a_numpy_reference_with_bands_that_move():
 def test_band_costs_are_the_full_cost_volume_at_each_pixels_band():
     import cv2
 
-    from monobino.stereo.sgm import BAND, COST_SCALE, _band_costs, _census
+    from monobino.stereo.sgm.costs import BAND, COST_SCALE, _band_costs, _census
 
     rng = np.random.default_rng(4)
     h, w, nd = 10, 50, 40
