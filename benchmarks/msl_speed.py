@@ -20,7 +20,7 @@ import numpy as np
 from monobino.rig import preset
 from monobino.simulate import simulate_capture
 from monobino.structured_light import MSLConfig, msl_depth, prepare_reference
-from monobino.structured_light.msl import shift_range
+from monobino.structured_light.geometry import shift_range
 
 
 def _fps(fn, repeats: int) -> float:
