@@ -124,7 +124,8 @@ class DepthResult:
     ``depth_m``: (H, W) float32 z-depth in the RGB frame, metres, NaN = none or outside the depth
     range (:attr:`DepthStream.depth_range_m`), every answer (:meth:`trusted_depth_m`: the trusted ones);
     ``msl_depth_m``: structured-light depth moved into the RGB frame (``Z'_m``); ``msl_disparity``:
-    its disparity ``d'_m`` there, pixels; ``hints``: the sparse hint disparity offered to guided
+    its disparity ``d'_m`` there, pixels; ``msl_confidence``: (H, W) float32 in [0, 1], its uniqueness
+    margin (:attr:`MSLResult.confidence`) there, NaN where it has no depth; ``hints``: the sparse hint disparity offered to guided
     methods (rectified grid); ``msl``: the raw structured-light result in the IR frame.
     """
 
@@ -135,6 +136,7 @@ class DepthResult:
     depth_m: np.ndarray
     msl_depth_m: np.ndarray
     msl_disparity: np.ndarray
+    msl_confidence: np.ndarray
     hints: np.ndarray
     msl: MSLResult
     rectification: Rectification
@@ -142,11 +144,6 @@ class DepthResult:
     def trusted_depth_m(self, min_confidence: float) -> np.ndarray:
         """(H, W) float32 :attr:`depth_m` where :attr:`confidence` is at least ``min_confidence``, NaN elsewhere."""
         return np.where(self.confidence >= min_confidence, self.depth_m, np.nan).astype(np.float32)
-
-    def msl_confidence(self, rig: Rig) -> np.ndarray:
-        """(H, W) float32 structured-light confidence (:attr:`MSLResult.confidence`) where
-        ``msl_depth_m`` has a depth, RGB frame; NaN elsewhere."""
-        return sample_ir_at_rgb(self.msl.confidence, self.msl_depth_m, rig)
 
 
 def msl_hints(ir: np.ndarray, capture: Capture, rect: Rectification, config: MSLConfig = MSLConfig(),
@@ -375,8 +372,9 @@ class DepthStream:
         msl_disparity = rect.to_original_rgb(hint_dense)
         lap("back to the RGB image")
         # The confidence is found on the rectified grid, whose rows the fill followed.
-        msl_margin = rect.rectify_rgb_map(sample_ir_at_rgb(msl.confidence, msl_depth_m, rig))
-        feats, source = confidence_features(disp_rect, measured, hint_dense, msl_margin, rgb_to_grey(left), cost_margin)
+        msl_confidence = sample_ir_at_rgb(msl.confidence, msl_depth_m, rig)
+        feats, source = confidence_features(disp_rect, measured, hint_dense, rect.rectify_rgb_map(msl_confidence),
+                                            rgb_to_grey(left), cost_margin)
         if self.record_features:
             self.last_features = (feats, source, disp_rect)
         conf_rect = self.confidence_model.probability(self.method, feats, source)
@@ -386,7 +384,8 @@ class DepthStream:
         measured = rect.to_original_rgb(measured.astype(np.float32)) > 0.5
         lap("confidence")
         return DepthResult(method=self.method, disparity=disparity, measured=measured, confidence=confidence,
-                           depth_m=depth_m, msl_depth_m=msl_depth_m, msl_disparity=msl_disparity, hints=hints,
+                           depth_m=depth_m, msl_depth_m=msl_depth_m, msl_disparity=msl_disparity,
+                           msl_confidence=msl_confidence, hints=hints,
                            msl=msl, rectification=rect)
 
 

@@ -60,7 +60,7 @@ def write_result(out_dir: Path, capture: Capture, result: DepthResult, projector
     result's ``depth_m`` is already cut there) or beyond what a uint16 millimetre holds.
     """
     disparity, msl_depth_m, confidence = result.disparity, result.msl_depth_m, result.confidence
-    msl_confidence = result.msl_confidence(capture.rig)
+    msl_confidence = result.msl_confidence
     depth_m, trusted_m = result.depth_m, result.trusted_depth_m(min_confidence)
     if outputs not in ("all", "depth"):
         raise ValueError(f"outputs: 'all' or 'depth', got {outputs!r}")

@@ -27,6 +27,10 @@ __all__ = ["EvaluationConfig", "evaluate_capture", "evaluate_folder"]
 TABLE1_RIGHTS = (("passive", "off"), ("speckled", "on"))
 
 
+def _map_name(capture: str, method: str, condition: str) -> str:
+    return f"{capture}_{method}_projector-{condition}.png"
+
+
 def evaluate_capture(capture: Capture, config: EvaluationConfig, maps_dir: Path | None = None,
                      on_result: Callable[[DepthResult, str], None] | None = None) -> dict:
     """Metric sums for one capture: ``{condition: {method: {subset: sums}}, "table1": ...}`` as plain dicts.
@@ -62,8 +66,7 @@ def evaluate_capture(capture: Capture, config: EvaluationConfig, maps_dir: Path 
                 res.disparity, res.measured, res.confidence, gt, config.pipeline.min_confidence, res.depth_m,
                 capture.gt.depth_m)
             if maps_dir is not None:
-                write_image(maps_dir / f"{capture.name}_{method_label(method)}_projector-{cond}.png",
-                            error_map(res.disparity, gt))
+                write_image(maps_dir / _map_name(capture.name, method_label(method), cond), error_map(res.disparity, gt))
     if capture.ir_off is not None:
         gt_hints = sample_hints(rectification(capture.rig).rectify_rgb_map(gt), config.table1_gt_fraction,
                                 config.pipeline.hint_seed)
@@ -101,5 +104,5 @@ def evaluate_folder(root: Path, out_dir: Path, config: EvaluationConfig = Evalua
         title=f"monobino evaluation: {root}",
         summary=lambda n: (f"{n} captures; disparity metrics pooled over pixels; missing predictions of dense "
                  "methods count as 0 px, structured light (msl) is scored on the pixels it reports."),
-        map_name=lambda n, m, c: f"{n}_{m}_projector-{c}.png")
+        map_name=_map_name)
     return evaluate_samples(samples, out_dir, config, config.cache_key(), progress)

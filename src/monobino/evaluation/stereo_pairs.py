@@ -19,6 +19,10 @@ from monobino.simulate.modified_right import ModifyConfig, modified_pair
 CONDITION_NAMES = {"on": "modified", "off": "passive"}
 
 
+def _map_name(sample: str, method: str, condition: str) -> str:
+    return f"{sample}_{method}_{CONDITION_NAMES[condition]}.png"
+
+
 def _depths(disparity: np.ndarray, gt: np.ndarray, calibration) -> tuple[np.ndarray | None, np.ndarray | None]:
     """The answer's and the true depth, metres, where the dataset gives its geometry (else None, None)."""
     if calibration is None:
@@ -71,8 +75,7 @@ def evaluate_sample(sample: StereoSample, config: EvaluationConfig, seed: int, m
                 disp, measured, confidence, gt, config.pipeline.min_confidence,
                 *_depths(np.where(in_range, disp, np.nan), gt, sample.calibration))
             if maps_dir is not None:
-                write_image(maps_dir / f"{sample.name}_{method_label(method)}_{CONDITION_NAMES[cond]}.png",
-                            error_map(disp, gt))
+                write_image(maps_dir / _map_name(sample.name, label, cond), error_map(disp, gt))
     return out
 
 
@@ -99,5 +102,5 @@ def evaluate_dataset(dataset: StereoDataset, out_dir: Path, config: EvaluationCo
         title=f"monobino evaluation: {dataset.kind} under {dataset.root}",
         summary=lambda n: (f"{n} pairs; 'on' = speckle-modified right image with hints from degraded GT, 'off' = the "
                            "passive pair; pooled over pixels, missing predictions count as 0 px."),
-        map_name=lambda n, m, c: f"{n}_{m}_{CONDITION_NAMES[c]}.png")
+        map_name=_map_name)
     return evaluate_samples(samples, out_dir, config, {**config.cache_key(), "seed": seed}, progress)

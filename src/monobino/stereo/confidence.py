@@ -45,6 +45,13 @@ FAMILIES = ("msl+guided-sgm", "guided-sgm", "sgbm", "msl", "network")
 bundled network's own weights under its name."""
 
 
+def family_name(method: str) -> str:
+    """The weights a method's answers fit and use: ``sgbm+fill`` → ``sgbm``; a network → its name (a
+    checkpoint's file name)."""
+    base = method.removesuffix("+fill")
+    return base if base in FAMILIES else Path(base).stem
+
+
 @nb.njit(cache=True)
 def _agreement(d, finite, out):
     """Per pixel: how many of the 8 answers two pixels away (rows and columns -2, 0, +2) lie within
@@ -153,12 +160,10 @@ class ConfidenceModel:
     weights: dict
 
     def family(self, method: str) -> str:
-        """The weights ``method`` uses: ``msl+guided-sgm+fill`` → ``msl+guided-sgm``; a network its own
-        (by name, or a checkpoint's file name) where the model has them, else ``network``."""
-        base = method.removesuffix("+fill")
-        if base in self.weights:
-            return base
-        return Path(base).stem if Path(base).stem in self.weights else "network"
+        """The weights ``method`` uses: its :func:`family_name` where the model has them (a bundled
+        network's own), else ``network``."""
+        name = family_name(method)
+        return name if name in self.weights else "network"
 
     def probability(self, method: str, features: np.ndarray, source: np.ndarray) -> np.ndarray:
         """(H, W) float32 in [0, 1]: the chance each pixel is within 2 px of the truth; 0 without an

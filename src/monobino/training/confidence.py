@@ -12,7 +12,7 @@ from tqdm import tqdm
 from monobino.atomic import atomic_write_text
 from monobino.io.capture import Capture
 from monobino.pipeline import NETWORK_METHODS, DepthStream, PipelineConfig, is_network
-from monobino.stereo.confidence import FAMILIES, FEATURES, SOURCES, ConfidenceModel
+from monobino.stereo.confidence import FAMILIES, FEATURES, SOURCES, ConfidenceModel, family_name
 
 GOOD_PX = 2.0
 """A pixel counts as right when it lies within this many pixels of the truth."""
@@ -20,12 +20,6 @@ CLASSICAL_FITS = ("msl+guided-sgm+fill", "guided-sgm+fill", "sgbm+fill", "msl")
 """The methods whose answers fit the classical families' weights (a family's weights serve the
 method with and without ``+fill``); every bundled network is fitted on its own answers, and the
 ``network`` weights (for checkpoints of yours) on all of theirs together."""
-
-
-def family_name(method: str) -> str:
-    """The family a method's answers fit: ``sgbm+fill`` → ``sgbm``; a network → its name."""
-    base = method.removesuffix("+fill")
-    return base if base in FAMILIES else Path(base).stem
 
 
 def fit_logistic(x: np.ndarray, y: np.ndarray, ridge: float = 1e-3, iterations: int = 50) -> np.ndarray:
