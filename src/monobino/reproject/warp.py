@@ -41,9 +41,51 @@ def _fill_cracks(depth, rel_tol):
     return out
 
 
+@nb.njit(cache=True)
+def _hole_occluders(z, max_len):
+    """Depth of what may fill each hole of a depth map: a run of at most ``max_len`` NaN pixels
+    along a row or a column between two depths takes the nearer of the two (the smaller of the
+    row's and the column's); NaN elsewhere."""
+    h, w = z.shape
+    out = np.full((h, w), np.inf, np.float32)
+    for y in range(h):
+        x = 0
+        while x < w:
+            if np.isfinite(z[y, x]):
+                x += 1
+                continue
+            x1 = x
+            while x1 < w and not np.isfinite(z[y, x1]):
+                x1 += 1
+            if x > 0 and x1 < w and x1 - x <= max_len:
+                v = min(z[y, x - 1], z[y, x1])
+                for i in range(x, x1):
+                    out[y, i] = min(out[y, i], v)
+            x = x1
+    for x in range(w):
+        y = 0
+        while y < h:
+            if np.isfinite(z[y, x]):
+                y += 1
+                continue
+            y1 = y
+            while y1 < h and not np.isfinite(z[y1, x]):
+                y1 += 1
+            if y > 0 and y1 < h and y1 - y <= max_len:
+                v = min(z[y - 1, x], z[y1, x])
+                for i in range(y, y1):
+                    out[i, x] = min(out[i, x], v)
+            y = y1
+    for y in range(h):
+        for x in range(w):
+            if not np.isfinite(out[y, x]):
+                out[y, x] = np.nan
+    return out
+
+
 def forward_warp_depth(points: np.ndarray, camera: PinholeCamera, K: np.ndarray | None = None,
                        R: np.ndarray | None = None, fill_cracks: bool = True, rel_tol: float = 0.02,
-                       size: tuple[int, int] | None = None) -> np.ndarray:
+                       size: tuple[int, int] | None = None, occluders: np.ndarray | None = None) -> np.ndarray:
     """Splat 3-D points into a camera's image with a z-buffer.
 
     Each point lands on its nearest pixel; where several land on one pixel the nearest (smallest
@@ -58,10 +100,24 @@ def forward_warp_depth(points: np.ndarray, camera: PinholeCamera, K: np.ndarray 
         fill_cracks: close one-pixel cracks.
         rel_tol: relative depth agreement for crack filling.
         size: (width, height) of the rectified target with ``K`` (default: ``camera``'s).
+        occluders: (M, 3) float, metres, in ``camera``'s frame: points that may stand in front
+            (the source's holes, filled with their nearer side): a target pixel whose depth is
+            farther than an occluder's there by more than ``2 rel_tol`` becomes a hole.
 
     Returns:
         (H, W) float32 z-depth in the target frame, metres, NaN = hole.
     """
+    out = _splat_points(points, camera, K, R, size)
+    if fill_cracks:
+        out = _fill_cracks(out, np.float32(rel_tol))
+    if occluders is not None and len(occluders):
+        occ = _splat_points(occluders, camera, K, R, size)
+        out[occ * (1 + 2 * rel_tol) < out] = np.nan
+    return out
+
+
+def _splat_points(points: np.ndarray, camera: PinholeCamera, K: np.ndarray | None, R: np.ndarray | None,
+                  size: tuple[int, int] | None) -> np.ndarray:
     pts = np.asarray(points, np.float64)
     if R is not None:
         pts = pts @ R.T
@@ -79,20 +135,26 @@ def forward_warp_depth(points: np.ndarray, camera: PinholeCamera, K: np.ndarray 
     w, h = camera.size if size is None else size
     out = _zbuffer(u.astype(np.float64), v.astype(np.float64), z.astype(np.float32), h, w)
     out[~np.isfinite(out)] = np.nan
-    if fill_cracks:
-        out = _fill_cracks(out, np.float32(rel_tol))
     return out
 
 
 def ir_depth_to_rgb(depth_ir_m: np.ndarray, rig: Rig, K_rect: np.ndarray | None = None,
-                    R_rect_from_rgb: np.ndarray | None = None, size: tuple[int, int] | None = None) -> np.ndarray:
+                    R_rect_from_rgb: np.ndarray | None = None, size: tuple[int, int] | None = None,
+                    hole_len_px: int | None = None) -> np.ndarray:
     """Move an IR-frame depth map into the RGB camera (``Z_m`` → ``Z'_m``).
+
+    A surface the IR map leaves out (a hole next to a depth edge) would let the background behind
+    it through into the RGB view, where the RGB camera sees that surface: holes of up to
+    ``hole_len_px`` along a row or column are splatted as occluders at their nearer side's depth
+    (:func:`forward_warp_depth`'s ``occluders``), so that what they may hide stays a hole.
 
     Args:
         depth_ir_m: (H_ir, W_ir) float32 z-depth, metres, on the undistorted IR pixel grid; NaN = none.
         rig: the device.
         K_rect, R_rect_from_rgb: splat into the rectified left view instead of the original RGB image.
         size: (width, height) of that rectified view (default: the RGB image's).
+        hole_len_px: longest hole that may hide a surface, IR pixels (default: 1/16 of the IR
+            image's width; 0 = none).
 
     Returns:
         (H, W) float32 z-depth, metres, RGB frame (or rectified left frame), NaN = none.
@@ -102,7 +164,14 @@ def ir_depth_to_rgb(depth_ir_m: np.ndarray, rig: Rig, K_rect: np.ndarray | None 
     z = depth_ir_m.reshape(-1)
     ok = np.isfinite(z) & (z > 0)
     pts_rgb = transform_points(rig.T_rgb_from_ir, rays[ok] * z[ok, None])
-    return forward_warp_depth(pts_rgb, rig.rgb, K=K_rect, R=R_rect_from_rgb, size=size)
+    max_len = rig.ir.width // 16 if hole_len_px is None else hole_len_px
+    occ_pts = None
+    if max_len > 0:
+        zo = _hole_occluders(np.where(np.isfinite(depth_ir_m) & (depth_ir_m > 0), depth_ir_m, np.nan).astype(np.float32),
+                             max_len).reshape(-1)
+        okh = np.isfinite(zo)
+        occ_pts = transform_points(rig.T_rgb_from_ir, rays[okh] * zo[okh, None])
+    return forward_warp_depth(pts_rgb, rig.rgb, K=K_rect, R=R_rect_from_rgb, size=size, occluders=occ_pts)
 
 
 def sample_ir_at_rgb(values_ir: np.ndarray, depth_rgb_m: np.ndarray, rig: Rig) -> np.ndarray:

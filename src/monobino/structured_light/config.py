@@ -53,6 +53,30 @@ class MSLConfig:
     """Connected disparity blobs smaller than this (pixels at 1280×960, scaled with the image area) are removed."""
     speckle_range_px: float = 1.0
     """Disparity step that separates blobs for the speckle filter, pixels."""
+    lcn_window: float = 1.0
+    """Matching on contrast-normalised IR (:mod:`monobino.structured_light.lcn`) where the binary
+    matcher gives no answer, in a frame that shows dots: side of the normalisation's box in dot
+    spacings; 0 = binary matching only."""
+    lcn_floor: float = 1.0
+    """... the normalisation divides by at least this many noise sigmas (flat dark patches stay flat)."""
+    lcn_min_score: float = 0.3
+    """... an answer's correlation over the matching window is at least this ..."""
+    lcn_min_margin: float = 0.15
+    """... and beats the best shift away from its neighbours by at least this."""
+    edge_window: float = 1.5
+    """The edge check (:mod:`monobino.structured_light.edges`): side of its small window, in dot
+    spacings of the reference (9 px for dots 6 px apart); 0 = no check."""
+    edge_band_px: float = 1.5
+    """... it looks where the shifts within one matching window differ by more than this, full-size pixels."""
+    edge_min_score: float = 0.3
+    """... or a hole at least ``edge_hole_px`` wide (pixels of the matching level) is that near,
+    and keeps a pixel where the live image and the reference warped by the shifts reach at least
+    this ZNCC in the small window."""
+    edge_hole_px: int = 7
+    """See ``edge_min_score``; narrower holes are a surface's faint dots, not another surface."""
+    edge_relative: float = 0.5
+    """... or at least this fraction of the mean ZNCC of the unchecked pixels around, when that is
+    lower (faint dots score low on the right surface too); 0 = the fixed threshold only."""
 
 
 @dataclass(eq=False)
@@ -84,5 +108,7 @@ def _check(config: MSLConfig, min_depth_m: float) -> None:
         raise MonobinoError(f"msl.window: must be 0 (automatic) or an odd number >= 3, got {config.window}")
     if config.dots_per_window <= 0 or config.max_dot_spacing_px <= 0:
         raise MonobinoError("msl.dots_per_window, msl.max_dot_spacing_px: must be > 0")
+    if config.edge_window < 0 or config.edge_band_px <= 0:
+        raise MonobinoError("msl.edge_window: must be >= 0 (0 = no edge check); msl.edge_band_px: must be > 0")
     if not 0 < min_depth_m < config.max_depth_m:
         raise MonobinoError(f"min_depth_m, msl.max_depth_m: need 0 < min < max, got {min_depth_m}, {config.max_depth_m}")

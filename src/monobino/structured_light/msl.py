@@ -20,9 +20,12 @@ from monobino.errors import check_image, check_same_size
 from monobino.reproject.disparity import MIN_DEPTH_M
 from monobino.rig import Rig
 from monobino.structured_light.depth import depth_to_msl_disparity
+from monobino.structured_light.detect import noise_sigma
+from monobino.structured_light.edges import edge_check
+from monobino.structured_light.lcn import lcn_match, local_contrast
 from monobino.structured_light.match import block_match
 from monobino.structured_light.config import MSLConfig, MSLResult, _check
-from monobino.structured_light.reference import PreparedReference, _detect, _downsample, prepare_reference
+from monobino.structured_light.reference import PreparedReference, _detect, _downsample, _window, prepare_reference
 
 
 def remove_speckles(shift: np.ndarray, t_min: int, n_hyp: int, max_size: int, max_step_px: float) -> np.ndarray:
@@ -68,22 +71,30 @@ def _upsample(coarse: np.ndarray, s: int, shape: tuple[int, int], interpolation:
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def _eq1(near, lin, s, inv_a, inv_b, inv_c, f_b, z_min, z_max, bf_m, inv_z_ref, depth, d_m, valid, conf):
-    """Full-size shift → depth (eq. 1 with the reference wall's inverse-depth plane
-    ``1/Z_w = a u + b v + c`` at the reference pixel) and ``d_m`` of eq. 1.
-
-    ``near``, ``lin``: the matching level's shift upsampled to full size, nearest and bilinear, in
-    pixels of that level (×``s`` is full size); the bilinear value is taken within a surface (within
-    half a pixel of the nearest one), the nearest at a surface's edges and holes. Writes ``valid``
-    and zeroes ``conf`` where there is no depth.
-    """
+def _full_shift(near, lin, s, out):
+    """The matching level's shift upsampled to full size: ``near``, ``lin`` are its nearest and
+    bilinear upsampling, in pixels of that level; the bilinear value is taken within a surface
+    (within half a pixel of the nearest one), the nearest at a surface's edges and holes; ×``s``
+    gives full-size pixels."""
     H, W = near.shape
-    inv_lo, inv_hi = 1.0 / z_max, 1.0 / z_min
     for y in nb.prange(H):
         for x in range(W):
             t0 = near[y, x]
             tl = lin[y, x]
-            t = (tl if abs(tl - t0) <= 0.5 else t0) * s
+            out[y, x] = (tl if abs(tl - t0) <= 0.5 else t0) * s
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _eq1(shift, inv_a, inv_b, inv_c, f_b, z_min, z_max, bf_m, inv_z_ref, depth, d_m, valid, conf):
+    """Full-size shift (pixels, NaN = none) → depth (eq. 1 with the reference wall's inverse-depth
+    plane ``1/Z_w = a u + b v + c`` at the reference pixel) and ``d_m`` of eq. 1. Writes ``valid``
+    and zeroes ``conf`` where there is no depth.
+    """
+    H, W = shift.shape
+    inv_lo, inv_hi = 1.0 / z_max, 1.0 / z_min
+    for y in nb.prange(H):
+        for x in range(W):
+            t = shift[y, x]
             inv = inv_a * (x + t) + inv_b * y + inv_c - t / f_b
             ok = inv >= inv_lo and inv <= inv_hi  # False for NaN
             depth[y, x] = 1.0 / inv if ok else np.nan
@@ -133,37 +144,65 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
                               config.lr_tolerance, config.min_fill)
     hl, wl = live_l.shape if prep.frame is None else (prep.frame[3] // 2**prep.level, prep.frame[2] // 2**prep.level)
     max_size = int(round(config.speckle_size * (hl * wl) / (1280 * 960)))
+    lcn = np.zeros(shift.shape, bool)
+    reported = np.isfinite(shift) & (conf >= config.uniqueness)
+    if prep.lcn is not None and np.mean(reported) >= config.weak_frame_share:
+        # Faint dots (a frame that shows dots): the pixels without a reported binary match, matched
+        # on the contrast-normalised images.
+        floor = config.lcn_floor * noise_sigma(live_l[_window(prep.frame, prep.level) or ...])
+        t2, m2 = lcn_match(local_contrast(live_l, prep.lcn_side, floor), *prep.lcn, prep.t_min, prep.n_hyp, r,
+                           config.lcn_min_score, config.lcn_min_margin, ~reported)
+        lcn = np.isfinite(t2)
+        shift[lcn] = t2[lcn]
+        conf[lcn] = m2[lcn]
     guide = None
     if weak < config.uniqueness:
         if np.mean(np.isfinite(shift) & (conf >= config.uniqueness)) >= config.weak_frame_share:
             guide = shift.copy()
             if max_size > 0:
                 guide[remove_speckles(guide, prep.t_min, prep.n_hyp, max_size, config.speckle_range_px)] = np.nan
-        shift[conf < config.uniqueness] = np.nan
+        shift[(conf < config.uniqueness) & ~lcn] = np.nan
     if max_size > 0:
         shift[remove_speckles(shift, prep.t_min, prep.n_hyp, max_size, config.speckle_range_px)] = np.nan
-    guide_depth = None if guide is None else _shift_to_depth(guide, conf.copy(), prep, rig, config, min_depth_m, (h, w))[1]
+    guide_depth = None
+    if guide is not None:
+        guide_depth = _shift_to_depth(_full_size(guide, prep, (h, w)), _full_conf(conf, prep, (h, w)), prep, rig,
+                                      config, min_depth_m)[1]
+    if prep.edge_side:
+        shift = edge_check(shift, live_l, prep.image, prep.edge_side, r, config.edge_band_px / 2**prep.level,
+                           config.edge_min_score, config.edge_hole_px, config.edge_relative, prep.inside)[0]
     conf[~np.isfinite(shift)] = 0.0
-    d_m, depth, valid, conf = _shift_to_depth(shift, conf, prep, rig, config, min_depth_m, (h, w))
+    d_m, depth, valid, conf = _shift_to_depth(_full_size(shift, prep, (h, w)), _full_conf(conf, prep, (h, w)), prep,
+                                              rig, config, min_depth_m)
     return MSLResult(d_m, depth, valid, conf, guide_depth)
 
 
-def _shift_to_depth(shift: np.ndarray, conf: np.ndarray, prep: PreparedReference, rig: Rig, config: MSLConfig,
-                    min_depth_m: float, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The matching level's shifts → ``d_m``, depth, validity and confidence on the IR grid (full size)."""
-    h, w = shape
+def _full_size(shift: np.ndarray, prep: PreparedReference, shape: tuple[int, int]) -> np.ndarray:
+    """The matching level's shifts → full-size shifts (pixels, NaN = none) on the matching grid."""
     s = 2**prep.level
-    if s > 1:
-        near = _upsample(shift, s, (h, w), cv2.INTER_NEAREST, np.nan)
-        lin = _upsample(shift, s, (h, w), cv2.INTER_LINEAR, np.nan)
-        conf = _upsample(conf, s, (h, w), cv2.INTER_NEAREST, 0.0)
-    else:
-        near = lin = shift
+    if s == 1:
+        return shift
+    near = _upsample(shift, s, shape, cv2.INTER_NEAREST, np.nan)
+    lin = _upsample(shift, s, shape, cv2.INTER_LINEAR, np.nan)
+    out = np.empty(shape, np.float32)
+    _full_shift(near, lin, float(s), out)
+    return out
+
+
+def _full_conf(conf: np.ndarray, prep: PreparedReference, shape: tuple[int, int]) -> np.ndarray:
+    s = 2**prep.level
+    return _upsample(conf, s, shape, cv2.INTER_NEAREST, 0.0) if s > 1 else conf.copy()
+
+
+def _shift_to_depth(shift: np.ndarray, conf: np.ndarray, prep: PreparedReference, rig: Rig, config: MSLConfig,
+                    min_depth_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Full-size shifts on the matching grid → ``d_m``, depth, validity and confidence on the IR grid."""
+    h, w = shift.shape
     depth = np.empty((h, w), np.float32)
     d_m = np.empty((h, w), np.float32)
     valid = np.empty((h, w), np.bool_)
     a, b, c = (float(v) for v in prep.inv_z_ref)
-    _eq1(near, lin, float(s), a, b, c, float(prep.f_b), float(min_depth_m), float(config.max_depth_m),
+    _eq1(shift, a, b, c, float(prep.f_b), float(min_depth_m), float(config.max_depth_m),
          rig.msl_baseline_m * rig.ir.fx, 1.0 / rig.reference_distance_m, depth, d_m, valid, conf)
     if prep.homography is not None:
         # Back to the IR grid: the rectified depth at each IR pixel's rectified position, as IR z.

@@ -14,7 +14,8 @@ from monobino.cache import BoundedCache
 from monobino.errors import MonobinoWarning
 from monobino.reproject.disparity import MIN_DEPTH_M
 from monobino.rig import Rig
-from monobino.structured_light.detect import detect_dots, dot_density
+from monobino.structured_light.detect import detect_dots, dot_density, noise_sigma
+from monobino.structured_light.lcn import local_contrast, pad_reference_lcn
 from monobino.structured_light.match import pad_reference
 from monobino.structured_light.config import MAX_WINDOW, MSLConfig
 from monobino.structured_light.geometry import _back_maps, _geometry, _shift_range
@@ -58,6 +59,18 @@ class PreparedReference:
     frame: tuple[int, int, int, int] | None = None
     """(x0, y0, width, height) of the IR image's own extent in the rectified grid, full size, where
     the noise is measured; None when not rectified."""
+    edge_side: int = 0
+    """Side of the edge check's small window, pixels of the matching level (0 = no check)."""
+    image: np.ndarray | None = None
+    """(H, W) float32 the reference at the matching level (rectified), for the edge check."""
+    inside: np.ndarray | None = None
+    """(H, W) bool at the matching level: the rectified grid's pixels that the IR image covers
+    (None when not rectified: all of them)."""
+    lcn: tuple[np.ndarray, np.ndarray] | None = None
+    """:func:`monobino.structured_light.lcn.pad_reference_lcn` of the contrast-normalised reference
+    at the matching level (None: no matching on it)."""
+    lcn_side: int = 0
+    """Side of the contrast normalisation's box, pixels of the matching level."""
 
 
 def _downsample(img: np.ndarray, level: int) -> np.ndarray:
@@ -135,8 +148,22 @@ def _prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig, min_d
         prep = PreparedReference(level, win // 2, ct_min, cn, np.zeros((1, 1), np.uint8), float(spacing), H, back,
                                  z_factor, inv, f_b, False, geo.size if H is not None else None, frame)
     else:
-        ref_b = _detect(_downsample(ref, level), config, spacing, level, frame)
+        ref_l = _downsample(ref, level)
+        ref_b = _detect(ref_l, config, spacing, level, frame)
         padded = pad_reference(ref_b, ct_min, cn, win // 2)
+        side = 0
+        if config.edge_window > 0:
+            side = max(5, 2 * int(round((config.edge_window * spacing / 2**level - 1) / 2)) + 1)
+        inside = None
+        if H is not None:
+            ones = cv2.warpPerspective(np.ones(rig.ir.size[::-1], np.float32), H, geo.size, flags=cv2.INTER_NEAREST)
+            inside = _downsample(ones, level) > 0.999
+        lcn, lcn_side = None, 0
+        if config.lcn_window > 0:
+            lcn_side = max(3, 2 * int(round((config.lcn_window * spacing / 2**level - 1) / 2)) + 1)
+            floor = config.lcn_floor * noise_sigma(ref_l[_window(frame, level) or ...])
+            lcn = pad_reference_lcn(local_contrast(ref_l, lcn_side, floor), ct_min, cn, win // 2)
         prep = PreparedReference(level, win // 2, ct_min, cn, padded, float(spacing), H, back, z_factor, inv, f_b,
-                                 True, geo.size if H is not None else None, frame)
+                                 True, geo.size if H is not None else None, frame, side, ref_l if side else None,
+                                 inside, lcn, lcn_side)
     return prep

@@ -1,0 +1,138 @@
+"""The edge check: near a depth edge or a hole, a pixel keeps the shift of its own surface or none.
+
+The block matcher's window (about 20 dots: 27 px at the matching level) straddles a depth edge for
+pixels up to half a window away from it, and there the surface with more dots in the window wins:
+pixels next to an object get the object's shift (window fattening), most often where the other side
+has no answer of its own (a projector shadow, a surface too dim or too slanted). This stage warps the
+reference image by the shift map and compares it with the live image in a small window (about 1.5
+dot spacings) by zero-mean normalised cross-correlation (ZNCC, over the window's pixels that have a
+shift): a shift that belongs to another surface, or a pixel without dots, does not reproduce the live
+image there. It looks only where the shifts within one matching window differ or a hole is within it,
+so that a flat wall with faint dots keeps its density.
+Its thresholds and what they cost: docs/decisions.md. It runs on the matching level's grid (the
+image itself when dots are at most ``max_dot_spacing_px`` apart, as at 640×480).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numba as nb
+import numpy as np
+
+
+def edge_check(shift: np.ndarray, live: np.ndarray, ref: np.ndarray, side: int, reach: int, band_px: float,
+               min_score: float, hole_px: int = 7, relative: float = 0.5,
+               inside: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Drop the shifts that a small window does not confirm near depth edges and holes.
+
+    Args:
+        shift: (H, W) float32 shift ``t = u_ref - u_live``, rectified pixels, NaN = none.
+        live: (H, W) float32 live IR image on the same grid.
+        ref: (H, W) float32 reference image on the same grid.
+        side: odd side of the small window, pixels.
+        reach: a pixel is checked when, within this many pixels (the block matcher's window
+            half-size), the shifts differ by more than ``band_px`` or a hole at least ``hole_px``
+            wide is there (narrower holes are a surface's faint dots, not another surface).
+        band_px, hole_px: see ``reach``, pixels.
+        min_score: a checked pixel keeps its shift when the ZNCC of the live image and the
+            reference warped by the shifts is at least this in its small window, or at least
+            ``relative`` of the mean ZNCC of the unchecked pixels within ``2 reach`` (0 = no such
+            test), when that is lower (faint dots: the right surface scores low as well).
+        inside: (H, W) bool, the pixels the image covers (a rectified grid is larger than the
+            image; what lies outside is not a hole); None = all.
+
+    Returns:
+        (H, W) float32, ``shift`` with the dropped pixels NaN; (H, W) bool, the checked pixels.
+    """
+    h, w = shift.shape
+    ok = np.isfinite(shift)
+    k = np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)
+    lo = cv2.erode(np.where(ok, shift, np.float32(np.inf)).astype(np.float32), k, borderType=cv2.BORDER_REPLICATE)
+    hi = cv2.dilate(np.where(ok, shift, np.float32(-np.inf)).astype(np.float32), k, borderType=cv2.BORDER_REPLICATE)
+    holes = (~ok if inside is None else ~ok & inside).view(np.uint8)
+    if hole_px > 1:
+        holes = cv2.morphologyEx(holes, cv2.MORPH_OPEN, np.ones((hole_px, hole_px), np.uint8))
+    whole = cv2.dilate(holes, k, borderType=cv2.BORDER_REPLICATE) == 0
+    with np.errstate(invalid="ignore"):
+        checked = ok & ~(whole & (hi - lo <= band_px))
+    score = np.empty((h, w), np.float32)
+    _warped_zncc(live, ref, shift, side // 2, score)
+    thr = np.float32(min_score)
+    if relative > 0:
+        # Faint dots score low on the right surface too: the threshold is at most ``relative`` of
+        # the mean score of the unchecked pixels around (the same surface, away from edges).
+        interior = (ok & np.isfinite(score)).astype(np.float32)
+        kk = (4 * reach + 1, 4 * reach + 1)
+        num = cv2.boxFilter(np.where(interior > 0, score, 0).astype(np.float32), cv2.CV_32F, kk, normalize=False)
+        den = cv2.boxFilter(interior, cv2.CV_32F, kk, normalize=False)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            thr = np.minimum(thr, relative * np.where(den >= 20, num / den, np.inf))
+    out = shift.copy()
+    out[checked & (score < thr)] = np.nan  # a window that cannot be scored (flat, outside) is not judged
+    return out, checked
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _warped_zncc(live, ref, shift, r, out):
+    """ZNCC of ``live`` and ``ref`` warped along the rows by ``shift`` (linear interpolation), over
+    the (2r+1)² window's pixels that have a shift; NaN where the pixel has none or its window holds
+    fewer than 3 or is flat. Box sums by running sums: along the rows, then down the columns."""
+    H, W = live.shape
+    Wr = ref.shape[1]
+    planes = np.zeros((6, H, W), np.float32)  # n, a, b, aa, bb, ab
+    for y in nb.prange(H):
+        row = np.zeros((6, W + 1), np.float32)  # prefix sums along the row
+        s0 = s1 = s2 = s3 = s4 = s5 = np.float32(0.0)
+        for x in range(W):
+            t = shift[y, x]
+            u = x + t
+            if np.isfinite(t) and u >= 0 and u < Wr - 1:
+                i = int(u)
+                f = u - i
+                b = ref[y, i] * (1 - f) + ref[y, i + 1] * f
+                a = live[y, x]
+                s0 += 1.0
+                s1 += a
+                s2 += b
+                s3 += a * a
+                s4 += b * b
+                s5 += a * b
+            row[0, x + 1] = s0
+            row[1, x + 1] = s1
+            row[2, x + 1] = s2
+            row[3, x + 1] = s3
+            row[4, x + 1] = s4
+            row[5, x + 1] = s5
+        for c in range(6):
+            for x in range(W):
+                planes[c, y, x] = row[c, min(W, x + r + 1)] - row[c, max(0, x - r)]
+    for c in range(6):
+        planes[c] = _column_sums(planes[c], r)
+    for y in nb.prange(H):
+        for x in range(W):
+            n = planes[0, y, x]
+            if not np.isfinite(shift[y, x]) or n < 3:
+                out[y, x] = np.nan
+                continue
+            inv = 1.0 / n
+            va = planes[3, y, x] - planes[1, y, x] * planes[1, y, x] * inv
+            vb = planes[4, y, x] - planes[2, y, x] * planes[2, y, x] * inv
+            cov = planes[5, y, x] - planes[1, y, x] * planes[2, y, x] * inv
+            out[y, x] = cov / np.sqrt(va * vb) if va > 1e-12 and vb > 1e-12 else np.nan
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _column_sums(plane, r):
+    """Sums over 2r + 1 rows (rows outside count 0), by a running sum down the columns."""
+    H, W = plane.shape
+    out = np.empty_like(plane)
+    acc = np.zeros(W, np.float32)
+    for y in range(min(r, H)):
+        acc += plane[y]
+    for y in range(H):
+        if y + r < H:
+            acc += plane[y + r]
+        if y - r - 1 >= 0:
+            acc -= plane[y - r - 1]
+        out[y] = acc
+    return out
