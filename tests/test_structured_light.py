@@ -3,9 +3,10 @@ import numpy as np
 import pytest
 
 from monobino.rig import preset
-from monobino.simulate import plane_scene, simulate_capture
+from monobino.simulate import SimConfig, plane_scene, simulate_capture
 from monobino.simulate.render import render_reference
-from monobino.structured_light import depth_to_msl_disparity, detect_dots, msl_depth, msl_disparity_to_depth
+from monobino.structured_light import (MSLConfig, depth_to_msl_disparity, detect_dots, msl_depth,
+                                      msl_disparity_to_depth)
 
 from conftest import projector_right
 
@@ -199,11 +200,11 @@ def test_lens_distortion_of_the_ir_camera_is_undone():
     assert error(ignored) > 3 * error(undone)  # the test can tell: not modelling the lens is worse
 
 
-def _density_and_wrong(rig, scene, reference):
+def _density_and_wrong(rig, scene, reference, sim=SimConfig(), config=MSLConfig()):
     from monobino.simulate.speckles import msl_coverage
 
-    cap = simulate_capture(rig, 1, scene=scene, reference=reference)
-    res = msl_depth(cap.ir, cap.reference, rig)
+    cap = simulate_capture(rig, 1, sim, scene=scene, reference=reference)
+    res = msl_depth(cap.ir, cap.reference, rig, config)
     cover = msl_coverage(scene, rig, cap.gt.depth_ir_m, margin_px=10 * rig.ir.width // 1280)
     gt = depth_to_msl_disparity(cap.gt.depth_ir_m, rig.msl_baseline_m, rig.ir.fx, rig.reference_distance_m)
     v = res.valid
@@ -360,3 +361,68 @@ def test_weak_matches_guide_without_changing_the_reported_depth_and_none_without
             assert np.mean(np.abs(d[new] - gt[new]) <= 1.0) > 0.6
         else:
             assert res.guide_depth_m is None  # no dots seen, no guide
+
+
+def test_faint_dots_and_bright_room_light_are_matched_on_contrast_normalised_ir():
+    # Dots ~2.4 noise sigmas above a wall at 3 m (640×480), and a photograph on a wall whose
+    # room-light texture in the IR image is ~4× brighter than its dots: the binary dots lose many
+    # pixels, the contrast-normalised matching keeps them, without wrong answers.
+    from dataclasses import replace
+
+    rig = preset("half")
+    reference = render_reference(rig)
+    binary = replace(MSLConfig(), lcn_window=0.0)
+    for scene, sim, least in ((plane_scene(3.0), SimConfig(), 0.95),
+                              (plane_scene(1.5, textured="photo"), SimConfig(ir_ambient=1.6), 0.65)):
+        d_bin, _ = _density_and_wrong(rig, scene, reference, sim, binary)
+        density, wrong = _density_and_wrong(rig, scene, reference, sim)
+        assert density >= least and density > d_bin + 0.08 and wrong < 0.005, (density, d_bin, wrong)
+    # A frame without dots gets nothing from it either (its texture is not the pattern).
+    cap = simulate_capture(rig, 1, scene=plane_scene(1.5, textured="photo"), reference=reference)
+    assert msl_depth(cap.ir_off, reference, rig).density == 0.0
+
+
+def test_lcn_match_finds_a_planted_shift_at_low_snr():
+    from monobino.structured_light.lcn import lcn_match, local_contrast, pad_reference_lcn
+
+    rng = np.random.default_rng(0)
+    ref = np.zeros((80, 160), np.float32)
+    ref[rng.integers(0, 80, 500), rng.integers(0, 160, 500)] = 1.0
+    ref = cv2.GaussianBlur(ref, (0, 0), 0.8)
+    shift = 7  # live column x sees reference column x + 7
+    live = np.zeros_like(ref)
+    live[:, :-shift] = ref[:, shift:]
+    live = 0.2 * live / live.max() + 0.3 + rng.normal(0, 0.02, live.shape).astype(np.float32)  # peaks ~2.5 sigma
+    t_min, n_hyp, r = -4, 24, 8
+    padded, inv = pad_reference_lcn(local_contrast(ref, 5, 1e-3), t_min, n_hyp, r)
+    todo = np.zeros(live.shape, bool)
+    todo[20:60, 30:120] = True
+    got, margin = lcn_match(local_contrast(live, 5, 0.02), padded, inv, t_min, n_hyp, r, 0.3, 0.15, todo)
+    assert np.isnan(got[~todo]).all()
+    ok = np.isfinite(got)
+    assert ok[todo].mean() > 0.9 and np.abs(got[ok] - shift).max() < 0.5 and (margin[ok] > 0).all()
+
+
+def test_edge_check_drops_window_fattening_next_to_objects():
+    # A table top crowded with objects (640×480): structured light's pixels near the ground truth's
+    # depth edges are far more often right with the edge check, at little cost in density.
+    from dataclasses import replace
+
+    from monobino.simulate import SceneConfig, random_scene
+
+    rig = preset("half")
+    reference = render_reference(rig)
+    cap = simulate_capture(rig, 300, scene=random_scene(300, SceneConfig(layout="tabletop")), reference=reference)
+    gt = depth_to_msl_disparity(cap.gt.depth_ir_m, rig.msl_baseline_m, rig.ir.fx, rig.reference_distance_m)
+    f = np.nan_to_num(gt, nan=-1e4)
+    edge = np.zeros(gt.shape, np.uint8)
+    edge[:, 1:] |= np.abs(np.diff(f, axis=1)) > 1
+    edge[1:] |= np.abs(np.diff(f, axis=0)) > 1
+    near = cv2.dilate(edge, np.ones((11, 11), np.uint8)) > 0
+    stats = []
+    for cfg in (replace(MSLConfig(), edge_window=0.0), MSLConfig()):
+        res = msl_depth(cap.ir, reference, rig, cfg)
+        bad = ~(np.abs(res.disparity - gt) <= 1.0)
+        stats.append((res.density, bad[res.valid & near].mean(), bad[res.valid].mean()))
+    (d0, near0, all0), (d1, near1, all1) = stats
+    assert near1 < 0.6 * near0 and all1 < 0.6 * all0 and d1 > d0 - 0.05, stats

@@ -14,7 +14,11 @@ class SimConfig:
     scene: SceneConfig = field(default_factory=SceneConfig)
     """How random rooms are drawn."""
     ir_ambient: float = 0.35
-    """Ambient (room light) level seen by the filterless IR camera, relative to the RGB camera."""
+    """Ambient (room light) level seen by the filterless IR camera, relative to the RGB camera
+    (1.0: a bright room whose texture in the IR image outshines the dots several times)."""
+    dot_gain: float = 1.0
+    """Brightness of the dots in the captures relative to the rig's projector, the reference image
+    untouched (0.5: a weaker projector unit or a dark, IR-absorbing scene: dim dots)."""
     ir_gamma: float = 0.9
     """Response curve of the IR camera (the RGB camera is linear): photometric asymmetry."""
     reference_ambient: float = 0.03

@@ -142,7 +142,7 @@ def simulate_capture(rig: Rig, seed: int, cfg: SimConfig = SimConfig(), scene: S
     rgb = np.stack([camera_noise(np.ascontiguousarray(v.rgb_linear[..., c]), cfg, rng) for c in range(3)], -1)
     dots = render_dots(scene, rig, pattern, np.nan_to_num(v.depth_ir, nan=np.inf),
                        defocus=(cfg.focus_distance_m, cfg.defocus_px_m), slant=cfg.dot_slant)
-    ir_on = camera_noise(np.clip(v.ambient_ir + dots, 0, None) ** cfg.ir_gamma, cfg, rng)
+    ir_on = camera_noise(np.clip(v.ambient_ir + cfg.dot_gain * dots, 0, None) ** cfg.ir_gamma, cfg, rng)
     ir_off = camera_noise(v.ambient_ir ** cfg.ir_gamma, cfg, rng)
     if reference is None:
         reference = render_reference(rig, cfg, pattern)

@@ -6,6 +6,7 @@ Everything is expressed in the RGB camera frame (x right, y down, z forward, met
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 from functools import lru_cache
 
 import cv2
@@ -250,6 +251,10 @@ class SceneConfig:
     """Range of the ceiling's height above the camera."""
     object_depth_m: tuple[float, float] = (0.6, 2.2)
     """Range of object distances."""
+    layout: Literal["room", "tabletop"] = "room"
+    """room: a room with a few large objects; tabletop: a table 0.5–1.5 m away crowded with small
+    objects (cups, bottles, boxes, balls), plants (thin stems and leaves) and a chair's legs and
+    slats in front of a wall: many depth edges at short range (:func:`tabletop_scene`)."""
 
 
 _PLAIN_COLOURS = np.array([[0.92, 0.92, 0.9], [0.85, 0.83, 0.78], [0.75, 0.78, 0.8], [0.6, 0.55, 0.5], [0.88, 0.86, 0.8]])
@@ -292,7 +297,10 @@ def _box(centre, half, yaw, mat) -> list[Rect]:
 
 
 def random_scene(seed: int, config: SceneConfig = SceneConfig()) -> Scene:
-    """A random room with boxes, spheres, cylinders and slanted panels, reproducible from ``seed``."""
+    """A random room with boxes, spheres, cylinders and slanted panels, reproducible from ``seed``
+    (or a table top, :attr:`SceneConfig.layout`)."""
+    if config.layout == "tabletop":
+        return tabletop_scene(seed, config)
     rng = np.random.default_rng(seed)
 
     def mat():
@@ -338,6 +346,78 @@ def random_scene(seed: int, config: SceneConfig = SceneConfig()) -> Scene:
             centre = np.array([x, rng.uniform(ceil + 0.5, floor - 0.4), z])
             surfaces.append(Rect(centre, e1, e2, rng.uniform(0.15, 0.5), rng.uniform(0.15, 0.4), mat()))
     light = np.array([rng.uniform(-0.5, 0.5), ceil + 0.05, rng.uniform(0.3, depth / 2)])
+    return Scene(surfaces, light, ambient=float(rng.uniform(0.3, 0.45)))
+
+
+def tabletop_scene(seed: int, config: SceneConfig = SceneConfig()) -> Scene:
+    """A table 0.5–1.5 m in front of the camera, crowded with small objects, a plant and a chair,
+    before a wall, reproducible from ``seed``: depth edges everywhere at short range.
+
+    Only ``textured_fraction`` of ``config`` is used."""
+    rng = np.random.default_rng(seed)
+
+    def mat():
+        return _material(rng, rng.random() < config.textured_fraction)
+
+    X, Y, Z = np.eye(3)
+    wall_z = rng.uniform(1.8, 3.0)
+    floor = rng.uniform(0.9, 1.2)  # below the camera
+    table_top = rng.uniform(0.12, 0.25)  # the camera looks over the table
+    near, far = rng.uniform(0.45, 0.6), rng.uniform(1.3, 1.6)
+    surfaces: list = [
+        Rect(np.array([0, 0, wall_z]), X, Y, 4.0, 3.0, mat()),  # wall
+        Rect(np.array([0, floor, wall_z / 2]), X, Z, 4.0, wall_z / 2 + 0.5, mat()),  # floor
+    ]
+    # The table: a top slab and four legs.
+    half_w = rng.uniform(0.5, 0.8)
+    surfaces += _box([0, table_top + 0.02, (near + far) / 2], [half_w, 0.02, (far - near) / 2], 0.0, mat())
+    leg = mat()
+    for lx in (-half_w + 0.04, half_w - 0.04):
+        for lz in (near + 0.04, far - 0.04):
+            surfaces.append(Cylinder(lx, lz, 0.025, table_top + 0.04, floor, leg))
+    for _ in range(rng.integers(10, 19)):
+        z = rng.uniform(near + 0.05, far - 0.05)
+        x = rng.uniform(-half_w + 0.08, half_w - 0.08)
+        kind = rng.choice(["cup", "bottle", "box", "ball"])
+        m = mat()
+        if kind in ("cup", "bottle"):
+            r = rng.uniform(0.03, 0.05) if kind == "cup" else rng.uniform(0.02, 0.04)
+            top = table_top - (rng.uniform(0.07, 0.12) if kind == "cup" else rng.uniform(0.18, 0.3))
+            surfaces.append(Cylinder(x, z, r, top, table_top, m))
+            surfaces.append(Rect(np.array([x, top, z]), X, Z, r, r, m, disc=True))
+        elif kind == "box":
+            half = rng.uniform([0.03, 0.03, 0.03], [0.12, 0.12, 0.1])
+            surfaces += _box([x, table_top - half[1], z], half, rng.uniform(-0.8, 0.8), m)
+        else:
+            r = rng.uniform(0.03, 0.08)
+            surfaces.append(Sphere(np.array([x, table_top - r, z]), r, m))
+    # A plant: a pot, thin stems and leaves (small slanted panels).
+    px, pz = rng.uniform(-half_w + 0.1, half_w - 0.1), rng.uniform(near + 0.1, far - 0.1)
+    pot = mat()
+    surfaces.append(Cylinder(px, pz, 0.06, table_top - 0.12, table_top, pot))
+    leaf = _material(rng, False)
+    for _ in range(rng.integers(5, 9)):
+        sx, sz = px + rng.uniform(-0.04, 0.04), pz + rng.uniform(-0.04, 0.04)
+        height = rng.uniform(0.15, 0.4)
+        surfaces.append(Cylinder(sx, sz, rng.uniform(0.003, 0.006), table_top - 0.12 - height, table_top - 0.12, leaf))
+        n = np.array([rng.uniform(-1, 1), rng.uniform(-0.5, 0.5), -1.0])
+        n /= np.linalg.norm(n)
+        e1 = np.cross(Y, n)
+        e1 /= np.linalg.norm(e1)
+        surfaces.append(Rect(np.array([sx, table_top - 0.12 - height, sz]), e1, np.cross(n, e1),
+                             rng.uniform(0.02, 0.05), rng.uniform(0.01, 0.025), leaf))
+    # A chair beside the table: legs, a seat and a back of slats.
+    cx = rng.choice([-1.0, 1.0]) * (half_w + rng.uniform(0.25, 0.45))
+    cz = rng.uniform(near + 0.2, far)
+    seat_y = table_top + 0.25
+    chair = mat()
+    for lx in (cx - 0.2, cx + 0.2):
+        for lz in (cz - 0.2, cz + 0.2):
+            surfaces.append(Cylinder(lx, lz, 0.015, seat_y, floor, chair))
+    surfaces += _box([cx, seat_y - 0.015, cz], [0.22, 0.015, 0.22], 0.0, chair)
+    for sx in np.linspace(cx - 0.18, cx + 0.18, 5):
+        surfaces.append(Cylinder(float(sx), cz + 0.2, 0.012, seat_y - 0.45, seat_y, chair))
+    light = np.array([rng.uniform(-0.5, 0.5), table_top - 1.5, rng.uniform(0.3, 1.0)])
     return Scene(surfaces, light, ambient=float(rng.uniform(0.3, 0.45)))
 
 

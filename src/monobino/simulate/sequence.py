@@ -63,9 +63,9 @@ def simulate_sequence(rig, seed: int, n_frames: int, cfg: SimConfig = SimConfig(
     left, right = [], []
     for _ in tqdm(range(n_frames), desc="frames", unit="frame", disable=not progress):
         hits = dot_hits(scene, rig, moved_pattern(base, rng, shift, np.deg2rad(2.0)))
-        left.append(camera_noise(grey * cfg.ir_ambient + splat_dots(rig, hits, depth_rgb, "rgb"), cfg, rng))
+        left.append(camera_noise(grey * cfg.ir_ambient + cfg.dot_gain * splat_dots(rig, hits, depth_rgb, "rgb"), cfg, rng))
         dots = splat_dots(rig, hits, depth_ir, "ir")
-        right.append(camera_noise(np.clip(v.ambient_ir + dots, 0, None) ** cfg.ir_gamma, cfg, rng))
+        right.append(camera_noise(np.clip(v.ambient_ir + cfg.dot_gain * dots, 0, None) ** cfg.ir_gamma, cfg, rng))
     return Sequence(np.stack(left), np.stack(right), capture)
 
 

@@ -20,12 +20,11 @@ from monobino.errors import check_image, check_same_size
 from monobino.reproject.disparity import MIN_DEPTH_M
 from monobino.rig import Rig
 from monobino.structured_light.depth import depth_to_msl_disparity
-from monobino.structured_light.detect import noise_sigma
 from monobino.structured_light.edges import edge_check
-from monobino.structured_light.lcn import lcn_match, local_contrast
+from monobino.structured_light.lcn import lcn_match
 from monobino.structured_light.match import block_match
 from monobino.structured_light.config import MSLConfig, MSLResult, _check
-from monobino.structured_light.reference import PreparedReference, _detect, _downsample, _window, prepare_reference
+from monobino.structured_light.reference import PreparedReference, _detect, _downsample, _normalised, prepare_reference
 
 
 def remove_speckles(shift: np.ndarray, t_min: int, n_hyp: int, max_size: int, max_step_px: float) -> np.ndarray:
@@ -146,13 +145,15 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
     max_size = int(round(config.speckle_size * (hl * wl) / (1280 * 960)))
     lcn = np.zeros(shift.shape, bool)
     reported = np.isfinite(shift) & (conf >= config.uniqueness)
-    if prep.lcn is not None and np.mean(reported) >= config.weak_frame_share:
-        # Faint dots (a frame that shows dots): the pixels without a reported binary match, matched
-        # on the contrast-normalised images.
-        floor = config.lcn_floor * noise_sigma(live_l[_window(prep.frame, prep.level) or ...])
-        t2, m2 = lcn_match(local_contrast(live_l, prep.lcn_side, floor), *prep.lcn, prep.t_min, prep.n_hyp, r,
+    if prep.lcn is not None:
+        # Faint dots: the pixels without a reported binary match, matched on the contrast-normalised
+        # images (kept in a frame that shows dots: together at least weak_frame_share of the pixels).
+        live_n = _normalised(live_l, config, prep.dot_spacing_px, prep.level, prep.lcn_side, prep.frame)
+        t2, m2 = lcn_match(live_n, *prep.lcn, prep.t_min, prep.n_hyp, r,
                            config.lcn_min_score, config.lcn_min_margin, ~reported)
         lcn = np.isfinite(t2)
+        if np.mean(reported | lcn) < config.weak_frame_share:
+            lcn[:] = False
         shift[lcn] = t2[lcn]
         conf[lcn] = m2[lcn]
     guide = None

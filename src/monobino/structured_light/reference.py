@@ -14,7 +14,7 @@ from monobino.cache import BoundedCache
 from monobino.errors import MonobinoWarning
 from monobino.reproject.disparity import MIN_DEPTH_M
 from monobino.rig import Rig
-from monobino.structured_light.detect import detect_dots, dot_density, noise_sigma
+from monobino.structured_light.detect import detect_dots, dot_density, dot_response, noise_sigma
 from monobino.structured_light.lcn import local_contrast, pad_reference_lcn
 from monobino.structured_light.match import pad_reference
 from monobino.structured_light.config import MAX_WINDOW, MSLConfig
@@ -102,6 +102,20 @@ def _detect(img: np.ndarray, config: MSLConfig, dot_spacing_px: float, level: in
                        _window(frame, level))
 
 
+def _normalised(img: np.ndarray, config: MSLConfig, dot_spacing_px: float, level: int, side: int,
+                frame: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    """An image at the matching level for :func:`monobino.structured_light.lcn.lcn_match`, the same
+    way for the reference and the live image: the dots' top-hat (what is smaller than a dot and
+    brighter than around it: the room light's shading and coarser texture go), normalised by its
+    local contrast over ``side`` pixels, the noise (measured in ``frame``) as the floor."""
+    spacing = dot_spacing_px / 2**level
+    f = np.ascontiguousarray(img, dtype=np.float32)
+    if config.smooth > 0:
+        f = cv2.GaussianBlur(f, (0, 0), config.smooth * spacing)
+    th = dot_response(f, 3 if spacing < 10 else 5)
+    return local_contrast(th, side, config.lcn_floor * noise_sigma(f[_window(frame, level) or ...]))
+
+
 def prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig = MSLConfig(),
                       min_depth_m: float = MIN_DEPTH_M) -> PreparedReference:
     """Rectify, measure and binarise the reference image once per device (cached by content).
@@ -161,8 +175,7 @@ def _prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig, min_d
         lcn, lcn_side = None, 0
         if config.lcn_window > 0:
             lcn_side = max(3, 2 * int(round((config.lcn_window * spacing / 2**level - 1) / 2)) + 1)
-            floor = config.lcn_floor * noise_sigma(ref_l[_window(frame, level) or ...])
-            lcn = pad_reference_lcn(local_contrast(ref_l, lcn_side, floor), ct_min, cn, win // 2)
+            lcn = pad_reference_lcn(_normalised(ref_l, config, spacing, level, lcn_side, frame), ct_min, cn, win // 2)
         prep = PreparedReference(level, win // 2, ct_min, cn, padded, float(spacing), H, back, z_factor, inv, f_b,
                                  True, geo.size if H is not None else None, frame, side, ref_l if side else None,
                                  inside, lcn, lcn_side)
