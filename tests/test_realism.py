@@ -108,3 +108,26 @@ def test_dots_follow_the_surface_they_land_on():
         depth = np.full((rig.ir.height, rig.ir.width), np.inf)
         img_round, img_slant = splat_dots(rig, hits, depth), splat_dots(rig, hits, depth, slant=True)
         assert abs(img_slant.sum() / img_round.sum() - 1) < 0.1
+
+
+def test_dim_dots_and_crowded_table_tops():
+    from monobino.simulate import SceneConfig, SimConfig
+    from monobino.simulate.render import render_reference
+
+    rig = preset("half")
+    reference = render_reference(rig)
+    # --dot-gain scales the dots' light in the captures (not in the reference, the device's constant).
+    scene = plane_scene(1.0)
+    lit = [simulate_capture(rig, 1, SimConfig(dot_gain=g), scene=scene, reference=reference) for g in (1.0, 0.5)]
+    gain = [float(np.mean(c.ir) - np.mean(c.ir_off)) for c in lit]
+    assert 0.45 < gain[1] / gain[0] < 0.6, gain
+    np.testing.assert_array_equal(lit[0].reference, lit[1].reference)
+    # A table top: much of the view within 1.5 m and far more depth edges than a room.
+
+    def edges_and_near(cfg):
+        d = simulate_capture(rig, 300, SimConfig(scene=cfg)).gt.depth_m
+        f = np.nan_to_num(d, nan=0.0)
+        step = (np.abs(np.diff(f, axis=1)) > 0.05 * f[:, 1:]).mean()
+        return step, float(np.nanmean(d < 1.5))
+    (room_edges, _), (table_edges, table_near) = edges_and_near(SceneConfig()), edges_and_near(SceneConfig(layout="tabletop"))
+    assert table_edges > 2 * room_edges and table_near > 0.3, (room_edges, table_edges, table_near)

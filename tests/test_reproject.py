@@ -58,3 +58,24 @@ def test_hint_sampling_fraction_and_values():
     assert np.isfinite(h).sum() == 600
     assert np.all(h[np.isfinite(h)] == 30.0) and np.isnan(h[:, 60:]).all()
     assert np.array_equal(np.isfinite(h), np.isfinite(sample_hints(d, 0.1, seed=1)))
+
+
+def test_a_surface_missing_from_the_ir_map_does_not_let_the_background_through():
+    # A 1 m object before a 3 m wall, its right half missing from the IR depth (as a structured
+    # light that left an edge out): in the RGB view the wall must not show where the RGB camera
+    # sees the object, whichever way the baseline runs.
+    from monobino.rig import preset
+
+    rig = preset("half")
+    h, w = rig.ir.height, rig.ir.width
+    full = np.full((h, w), 3.0, np.float32)
+    full[200:280, 250:330] = 1.0
+    holey = full.copy()
+    holey[200:280, 290:330] = np.nan
+    truth = ir_depth_to_rgb(full, rig, hole_len_px=0)
+    for hole_len, leaks in ((0, True), (None, False)):
+        got = ir_depth_to_rgb(holey, rig, hole_len_px=hole_len)
+        leak = (truth < 1.5) & (got > 2.0)
+        assert leak.any() == leaks, (hole_len, leak.sum())
+    # Where nothing is missing the occluders change nothing.
+    np.testing.assert_array_equal(ir_depth_to_rgb(full, rig), truth)

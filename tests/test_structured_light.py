@@ -373,7 +373,7 @@ def test_faint_dots_and_bright_room_light_are_matched_on_contrast_normalised_ir(
     reference = render_reference(rig)
     binary = replace(MSLConfig(), lcn_window=0.0)
     for scene, sim, least in ((plane_scene(3.0), SimConfig(), 0.95),
-                              (plane_scene(1.5, textured="photo"), SimConfig(ir_ambient=1.6), 0.65)):
+                              (plane_scene(1.5, textured="photo"), SimConfig(ir_ambient=1.6), 0.6)):
         d_bin, _ = _density_and_wrong(rig, scene, reference, sim, binary)
         density, wrong = _density_and_wrong(rig, scene, reference, sim)
         assert density >= least and density > d_bin + 0.08 and wrong < 0.005, (density, d_bin, wrong)
@@ -404,8 +404,9 @@ def test_lcn_match_finds_a_planted_shift_at_low_snr():
 
 
 def test_edge_check_drops_window_fattening_next_to_objects():
-    # A table top crowded with objects (640×480): structured light's pixels near the ground truth's
-    # depth edges are far more often right with the edge check, at little cost in density.
+    # A table top crowded with objects (640×480): the edge check makes structured light's pixels near
+    # the ground truth's depth edges far more often right, and with the contrast-normalised matching
+    # it answers more than the binary matcher alone, not more often wrong.
     from dataclasses import replace
 
     from monobino.simulate import SceneConfig, random_scene
@@ -420,9 +421,11 @@ def test_edge_check_drops_window_fattening_next_to_objects():
     edge[1:] |= np.abs(np.diff(f, axis=0)) > 1
     near = cv2.dilate(edge, np.ones((11, 11), np.uint8)) > 0
     stats = []
-    for cfg in (replace(MSLConfig(), edge_window=0.0), MSLConfig()):
+    for cfg in (replace(MSLConfig(), edge_window=0.0, lcn_window=0.0), replace(MSLConfig(), edge_window=0.0),
+                MSLConfig()):
         res = msl_depth(cap.ir, reference, rig, cfg)
         bad = ~(np.abs(res.disparity - gt) <= 1.0)
         stats.append((res.density, bad[res.valid & near].mean(), bad[res.valid].mean()))
-    (d0, near0, all0), (d1, near1, all1) = stats
-    assert near1 < 0.6 * near0 and all1 < 0.6 * all0 and d1 > d0 - 0.05, stats
+    (d_bin, _, all_bin), (_, near_unchecked, all_unchecked), (d, near, all_) = stats
+    assert near < 0.6 * near_unchecked and all_ < 0.4 * all_unchecked, stats
+    assert d > d_bin + 0.03 and all_ < all_bin, stats

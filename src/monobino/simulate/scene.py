@@ -363,7 +363,7 @@ def tabletop_scene(seed: int, config: SceneConfig = SceneConfig()) -> Scene:
     wall_z = rng.uniform(1.8, 3.0)
     floor = rng.uniform(0.9, 1.2)  # below the camera
     table_top = rng.uniform(0.12, 0.25)  # the camera looks over the table
-    near, far = rng.uniform(0.45, 0.6), rng.uniform(1.3, 1.6)
+    near, far = rng.uniform(0.6, 0.7), rng.uniform(1.3, 1.6)  # structured light reaches 0.5 m
     surfaces: list = [
         Rect(np.array([0, 0, wall_z]), X, Y, 4.0, 3.0, mat()),  # wall
         Rect(np.array([0, floor, wall_z / 2]), X, Z, 4.0, wall_z / 2 + 0.5, mat()),  # floor

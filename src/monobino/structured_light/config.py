@@ -63,6 +63,9 @@ class MSLConfig:
     """... an answer's correlation over the matching window is at least this ..."""
     lcn_min_margin: float = 0.15
     """... and beats the best shift away from its neighbours by at least this."""
+    lcn_edge_px: int = 4
+    """... and is dropped within this many pixels (matching level) of a depth step or a hole (it has
+    no left–right check: next to an edge the surface with more dots in the window wins)."""
     edge_window: float = 1.5
     """The edge check (:mod:`monobino.structured_light.edges`): side of its small window, in dot
     spacings of the reference (9 px for dots 6 px apart); 0 = no check."""

@@ -22,7 +22,8 @@ import numpy as np
 
 def edge_check(shift: np.ndarray, live: np.ndarray, ref: np.ndarray, side: int, reach: int, band_px: float,
                min_score: float, hole_px: int = 7, relative: float = 0.5,
-               inside: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+               inside: np.ndarray | None = None, strict: np.ndarray | None = None,
+               strict_px: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Drop the shifts that a small window does not confirm near depth edges and holes.
 
     Args:
@@ -40,6 +41,9 @@ def edge_check(shift: np.ndarray, live: np.ndarray, ref: np.ndarray, side: int, 
             test), when that is lower (faint dots: the right surface scores low as well).
         inside: (H, W) bool, the pixels the image covers (a rectified grid is larger than the
             image; what lies outside is not a hole); None = all.
+        strict: (H, W) bool, pixels held to more (the answers of a matcher without a left–right
+            check): checked wherever they are, and dropped within ``strict_px`` of a step of more
+            than ``band_px`` or of a hole; None = none.
 
     Returns:
         (H, W) float32, ``shift`` with the dropped pixels NaN; (H, W) bool, the checked pixels.
@@ -55,6 +59,8 @@ def edge_check(shift: np.ndarray, live: np.ndarray, ref: np.ndarray, side: int, 
     whole = cv2.dilate(holes, k, borderType=cv2.BORDER_REPLICATE) == 0
     with np.errstate(invalid="ignore"):
         checked = ok & ~(whole & (hi - lo <= band_px))
+    if strict is not None:
+        checked |= strict & ok
     score = np.empty((h, w), np.float32)
     _warped_zncc(live, ref, shift, side // 2, score)
     thr = np.float32(min_score)
@@ -68,7 +74,14 @@ def edge_check(shift: np.ndarray, live: np.ndarray, ref: np.ndarray, side: int, 
         with np.errstate(invalid="ignore", divide="ignore"):
             thr = np.minimum(thr, relative * np.where(den >= 20, num / den, np.inf))
     out = shift.copy()
-    out[checked & (score < thr)] = np.nan  # a window that cannot be scored (flat, outside) is not judged
+    out[checked & (score < thr)] = np.nan
+    if strict is not None and strict_px > 0:
+        # Answers of a matcher without a left–right check: none next to a depth step or a hole.
+        ks = np.ones((2 * strict_px + 1, 2 * strict_px + 1), np.uint8)
+        lo_s = cv2.erode(np.where(ok, shift, np.float32(np.inf)).astype(np.float32), ks, borderType=cv2.BORDER_REPLICATE)
+        hi_s = cv2.dilate(np.where(ok, shift, np.float32(-np.inf)).astype(np.float32), ks, borderType=cv2.BORDER_REPLICATE)
+        with np.errstate(invalid="ignore"):
+            out[strict & ok & ((hi_s - lo_s > band_px) | (cv2.dilate(holes, ks) > 0))] = np.nan
     return out, checked
 
 

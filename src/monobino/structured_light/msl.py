@@ -1,5 +1,6 @@
-"""Structured-light depth in the IR frame: detect the dots, block-match against the reference,
-validate, eq. 1.
+"""Structured-light depth in the IR frame: detect the dots, block-match against the reference, match
+what is left on contrast-normalised images (:mod:`~monobino.structured_light.lcn`), validate, check
+depth edges (:mod:`~monobino.structured_light.edges`), eq. 1.
 
 The reference image is a device constant, prepared once (:func:`monobino.structured_light.reference.prepare_reference`): the IR–projector
 pair is rectified when the projector is not exactly on the IR camera's x axis, the dot spacing is
@@ -158,7 +159,7 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
         conf[lcn] = m2[lcn]
     guide = None
     if weak < config.uniqueness:
-        if np.mean(np.isfinite(shift) & (conf >= config.uniqueness)) >= config.weak_frame_share:
+        if np.mean(reported | lcn) >= config.weak_frame_share:
             guide = shift.copy()
             if max_size > 0:
                 guide[remove_speckles(guide, prep.t_min, prep.n_hyp, max_size, config.speckle_range_px)] = np.nan
@@ -171,7 +172,8 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
                                       config, min_depth_m)[1]
     if prep.edge_side:
         shift = edge_check(shift, live_l, prep.image, prep.edge_side, r, config.edge_band_px / 2**prep.level,
-                           config.edge_min_score, config.edge_hole_px, config.edge_relative, prep.inside)[0]
+                           config.edge_min_score, config.edge_hole_px, config.edge_relative, prep.inside,
+                           lcn & np.isfinite(shift), config.lcn_edge_px)[0]
     conf[~np.isfinite(shift)] = 0.0
     d_m, depth, valid, conf = _shift_to_depth(_full_size(shift, prep, (h, w)), _full_conf(conf, prep, (h, w)), prep,
                                               rig, config, min_depth_m)

@@ -73,6 +73,7 @@ class PreparedReference:
     """Side of the contrast normalisation's box, pixels of the matching level."""
 
 
+
 def _downsample(img: np.ndarray, level: int) -> np.ndarray:
     """1/2^level of the image by 2×2 means; a last odd row or column is left out, so that coarse
     pixel i covers exactly full pixels 2^level i … 2^level (i + 1) - 1."""
