@@ -78,7 +78,7 @@ class MSLConfig:
     edge_hole_px: int = 7
     """See ``edge_min_score``; narrower holes are a surface's faint dots, not another surface."""
     edge_relative: float = 0.5
-    """... or at least this fraction of the mean ZNCC of the unchecked pixels around, when that is
+    """... or at least this fraction of the mean ZNCC of the pixels around, when that is
     lower (faint dots score low on the right surface too); 0 = the fixed threshold only."""
 
 

@@ -8,9 +8,10 @@ reference image by the shift map and compares it with the live image in a small 
 dot spacings) by zero-mean normalised cross-correlation (ZNCC, over the window's pixels that have a
 shift): a shift that belongs to another surface, or a pixel without dots, does not reproduce the live
 image there. It looks only where the shifts within one matching window differ or a hole is within it,
-so that a flat wall with faint dots keeps its density.
-Its thresholds and what they cost: docs/decisions.md. It runs on the matching level's grid (the
+so that a flat wall with faint dots keeps its density. It runs on the matching level's grid (the
 image itself when dots are at most ``max_dot_spacing_px`` apart, as at 640×480).
+
+Its thresholds and what they cost: docs/decisions.md.
 """
 
 from __future__ import annotations
@@ -37,8 +38,9 @@ def edge_check(shift: np.ndarray, live: np.ndarray, ref: np.ndarray, side: int, 
         band_px, hole_px: see ``reach``, pixels.
         min_score: a checked pixel keeps its shift when the ZNCC of the live image and the
             reference warped by the shifts is at least this in its small window, or at least
-            ``relative`` of the mean ZNCC of the unchecked pixels within ``2 reach`` (0 = no such
-            test), when that is lower (faint dots: the right surface scores low as well).
+            ``relative`` of the mean ZNCC of all the pixels with a shift within ``2 reach`` (0 = no
+            such test), when that is lower (faint dots: the right surface scores low as well; the
+            wrong pixels along an edge are a minority there).
         inside: (H, W) bool, the pixels the image covers (a rectified grid is larger than the
             image; what lies outside is not a hole); None = all.
         strict: (H, W) bool, pixels held to more (the answers of a matcher without a left–right
@@ -66,7 +68,7 @@ def edge_check(shift: np.ndarray, live: np.ndarray, ref: np.ndarray, side: int, 
     thr = np.float32(min_score)
     if relative > 0:
         # Faint dots score low on the right surface too: the threshold is at most ``relative`` of
-        # the mean score of the unchecked pixels around (the same surface, away from edges).
+        # the mean score around.
         interior = (ok & np.isfinite(score)).astype(np.float32)
         kk = (4 * reach + 1, 4 * reach + 1)
         num = cv2.boxFilter(np.where(interior > 0, score, 0).astype(np.float32), cv2.CV_32F, kk, normalize=False)
@@ -85,17 +87,24 @@ def edge_check(shift: np.ndarray, live: np.ndarray, ref: np.ndarray, side: int, 
     return out, checked
 
 
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def _warped_zncc(live, ref, shift, r, out):
+def _warped_zncc(live: np.ndarray, ref: np.ndarray, shift: np.ndarray, r: int, out: np.ndarray) -> None:
     """ZNCC of ``live`` and ``ref`` warped along the rows by ``shift`` (linear interpolation), over
-    the (2r+1)² window's pixels that have a shift; NaN where the pixel has none or its window holds
-    fewer than 3 or is flat. Box sums by running sums: along the rows, then down the columns."""
+    the (2r+1)² window's pixels that have a shift, into ``out``; NaN where the pixel has none or its
+    window holds fewer than 3 or is flat."""
+    h, w = live.shape
+    planes = np.empty((6, h, w), np.float32)  # n, a, b, aa, bb, ab per pixel
+    _products(live, ref, shift, planes)
+    k = 2 * r + 1
+    for c in range(6):
+        cv2.boxFilter(planes[c], cv2.CV_32F, (k, k), dst=planes[c], normalize=False, borderType=cv2.BORDER_CONSTANT)
+    _combine(planes, shift, out)
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _products(live, ref, shift, planes):
     H, W = live.shape
     Wr = ref.shape[1]
-    planes = np.zeros((6, H, W), np.float32)  # n, a, b, aa, bb, ab
     for y in nb.prange(H):
-        row = np.zeros((6, W + 1), np.float32)  # prefix sums along the row
-        s0 = s1 = s2 = s3 = s4 = s5 = np.float32(0.0)
         for x in range(W):
             t = shift[y, x]
             u = x + t
@@ -104,23 +113,20 @@ def _warped_zncc(live, ref, shift, r, out):
                 f = u - i
                 b = ref[y, i] * (1 - f) + ref[y, i + 1] * f
                 a = live[y, x]
-                s0 += 1.0
-                s1 += a
-                s2 += b
-                s3 += a * a
-                s4 += b * b
-                s5 += a * b
-            row[0, x + 1] = s0
-            row[1, x + 1] = s1
-            row[2, x + 1] = s2
-            row[3, x + 1] = s3
-            row[4, x + 1] = s4
-            row[5, x + 1] = s5
-        for c in range(6):
-            for x in range(W):
-                planes[c, y, x] = row[c, min(W, x + r + 1)] - row[c, max(0, x - r)]
-    for c in range(6):
-        planes[c] = _column_sums(planes[c], r)
+                planes[0, y, x] = 1.0
+                planes[1, y, x] = a
+                planes[2, y, x] = b
+                planes[3, y, x] = a * a
+                planes[4, y, x] = b * b
+                planes[5, y, x] = a * b
+            else:
+                for c in range(6):
+                    planes[c, y, x] = 0.0
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _combine(planes, shift, out):
+    H, W = shift.shape
     for y in nb.prange(H):
         for x in range(W):
             n = planes[0, y, x]
@@ -132,20 +138,3 @@ def _warped_zncc(live, ref, shift, r, out):
             vb = planes[4, y, x] - planes[2, y, x] * planes[2, y, x] * inv
             cov = planes[5, y, x] - planes[1, y, x] * planes[2, y, x] * inv
             out[y, x] = cov / np.sqrt(va * vb) if va > 1e-12 and vb > 1e-12 else np.nan
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _column_sums(plane, r):
-    """Sums over 2r + 1 rows (rows outside count 0), by a running sum down the columns."""
-    H, W = plane.shape
-    out = np.empty_like(plane)
-    acc = np.zeros(W, np.float32)
-    for y in range(min(r, H)):
-        acc += plane[y]
-    for y in range(H):
-        if y + r < H:
-            acc += plane[y + r]
-        if y - r - 1 >= 0:
-            acc -= plane[y - r - 1]
-        out[y] = acc
-    return out

@@ -147,29 +147,33 @@ def _lcn_rows(a, b, inv_b, r, ndisp, rows, todo, min_score, min_margin, nstrips,
                 if not todo[y, x] or e <= 1e-6:
                     continue
                 inv_a = 1.0 / np.sqrt(e)
+                # The best shift by the raw sums (the normalised reference has about the same energy
+                # in every window): a max reduction, then its index.
+                m = acc[0]
+                for k in range(1, ndisp):
+                    m = max(m, acc[k])
                 kb = 0
-                best = -1e30
                 for k in range(ndisp):
-                    v = acc[k] * inv_b[y, x + k]
-                    if v > best:
-                        best = v
+                    if acc[k] == m:
                         kb = k
+                        break
                 if kb == 0 or kb == ndisp - 1:
                     continue
+                best = acc[kb] * inv_b[y, x + kb]
                 c0 = best * inv_a
                 if c0 < min_score:
                     continue
                 second = -1e30
-                for k in range(ndisp):
-                    if k < kb - 1 or k > kb + 1:
-                        v = acc[k] * inv_b[y, x + k]
-                        second = v if v > second else second
-                c2 = second * inv_a
+                for k in range(kb - 1):
+                    second = max(second, acc[k])
+                for k in range(kb + 2, ndisp):
+                    second = max(second, acc[k])
+                c2 = second * inv_b[y, x + kb] * inv_a
                 if c0 - c2 < min_margin:
                     continue
-                cm = acc[kb - 1] * inv_b[y, x + kb - 1]
-                cp = acc[kb + 1] * inv_b[y, x + kb + 1]
-                den = 2.0 * best - cm - cp
+                cm = acc[kb - 1]
+                cp = acc[kb + 1]
+                den = 2.0 * m - cm - cp
                 delta = 0.0 if den <= 0 else 0.5 * (cp - cm) / den
                 disp[y, x] = kb + min(0.5, max(-0.5, delta))
                 score[y, x] = min(1.0, (c0 - max(c2, 0.0)) / c0)
