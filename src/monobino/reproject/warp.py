@@ -41,13 +41,22 @@ def _fill_cracks(depth, rel_tol):
     return out
 
 
-@nb.njit(cache=True)
-def _hole_occluders(z, max_len):
+def _hole_occluders(z: np.ndarray, max_len: int) -> np.ndarray:
     """Depth of what may fill each hole of a depth map: a run of at most ``max_len`` NaN pixels
     along a row or a column between two depths takes the nearer of the two (the smaller of the
     row's and the column's); NaN elsewhere."""
+    out = np.full(z.shape, np.inf, np.float32)
+    _fill_runs(z, max_len, out)
+    _fill_runs(z.T, max_len, out.T)
+    out[~np.isfinite(out)] = np.nan
+    return out
+
+
+@nb.njit(cache=True)
+def _fill_runs(z, max_len, out):
+    """Along each row: a run of at most ``max_len`` NaN between two depths lowers ``out`` there to
+    the nearer of the two."""
     h, w = z.shape
-    out = np.full((h, w), np.inf, np.float32)
     for y in range(h):
         x = 0
         while x < w:
@@ -62,25 +71,6 @@ def _hole_occluders(z, max_len):
                 for i in range(x, x1):
                     out[y, i] = min(out[y, i], v)
             x = x1
-    for x in range(w):
-        y = 0
-        while y < h:
-            if np.isfinite(z[y, x]):
-                y += 1
-                continue
-            y1 = y
-            while y1 < h and not np.isfinite(z[y1, x]):
-                y1 += 1
-            if y > 0 and y1 < h and y1 - y <= max_len:
-                v = min(z[y - 1, x], z[y1, x])
-                for i in range(y, y1):
-                    out[i, x] = min(out[i, x], v)
-            y = y1
-    for y in range(h):
-        for x in range(w):
-            if not np.isfinite(out[y, x]):
-                out[y, x] = np.nan
-    return out
 
 
 def forward_warp_depth(points: np.ndarray, camera: PinholeCamera, K: np.ndarray | None = None,
