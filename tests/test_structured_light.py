@@ -429,3 +429,14 @@ def test_edge_check_drops_window_fattening_next_to_objects():
     (d_bin, _, all_bin), (_, near_unchecked, all_unchecked), (d, near, all_) = stats
     assert near < 0.6 * near_unchecked and all_ < 0.4 * all_unchecked, stats
     assert d > d_bin + 0.03 and all_ < all_bin, stats
+
+
+def test_bad_lcn_and_edge_settings_are_refused():
+    from monobino.errors import MonobinoError
+
+    rig = preset("half")
+    img = np.zeros((rig.ir.height, rig.ir.width), np.float32)
+    for bad in (MSLConfig(lcn_window=-1.0), MSLConfig(lcn_floor=0.0), MSLConfig(edge_hole_px=0),
+                MSLConfig(edge_window=-0.5)):
+        with pytest.raises(MonobinoError, match="msl\\."):
+            msl_depth(img, img, rig, bad)

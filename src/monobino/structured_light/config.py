@@ -113,5 +113,8 @@ def _check(config: MSLConfig, min_depth_m: float) -> None:
         raise MonobinoError("msl.dots_per_window, msl.max_dot_spacing_px: must be > 0")
     if config.edge_window < 0 or config.edge_band_px <= 0:
         raise MonobinoError("msl.edge_window: must be >= 0 (0 = no edge check); msl.edge_band_px: must be > 0")
+    if config.lcn_window < 0 or config.lcn_floor <= 0 or config.lcn_edge_px < 0 or config.edge_hole_px < 1:
+        raise MonobinoError("msl.lcn_window: must be >= 0 (0 = binary matching only); msl.lcn_floor: > 0; "
+                            "msl.lcn_edge_px: >= 0; msl.edge_hole_px: >= 1")
     if not 0 < min_depth_m < config.max_depth_m:
         raise MonobinoError(f"min_depth_m, msl.max_depth_m: need 0 < min < max, got {min_depth_m}, {config.max_depth_m}")
