@@ -111,7 +111,7 @@ def test_dots_follow_the_surface_they_land_on():
 
 
 def test_dim_dots_and_crowded_table_tops():
-    from monobino.simulate import SceneConfig, SimConfig
+    from monobino.simulate import SceneConfig, SimConfig, random_scene
     from monobino.simulate.render import render_reference
 
     rig = preset("half")
@@ -124,8 +124,11 @@ def test_dim_dots_and_crowded_table_tops():
     np.testing.assert_array_equal(lit[0].reference, lit[1].reference)
     # A table top: much of the view within 1.5 m and far more depth edges than a room.
 
+    rays = rig.rgb.lens_rays()[::2, ::2]
+
     def edges_and_near(cfg):
-        d = simulate_capture(rig, 300, SimConfig(scene=cfg)).gt.depth_m
+        t = random_scene(300, cfg).intersect(np.zeros(3), rays.reshape(-1, 3))[0]
+        d = np.where(np.isfinite(t), t * rays[..., 2].ravel(), np.nan).reshape(rays.shape[:2])
         f = np.nan_to_num(d, nan=0.0)
         step = (np.abs(np.diff(f, axis=1)) > 0.05 * f[:, 1:]).mean()
         return step, float(np.nanmean(d < 1.5))
