@@ -21,6 +21,7 @@ from monobino.rig import preset
 from monobino.simulate import simulate_capture
 from monobino.structured_light import MSLConfig, msl_depth, prepare_reference
 from monobino.structured_light.geometry import shift_range
+from monobino.threads import cpu_model
 
 
 def _fps(fn, repeats: int) -> float:
@@ -61,7 +62,7 @@ def main() -> None:
           f"1/{2 ** prep.level} size with {prep.n_hyp} hypotheses and a {2 * prep.radius + 1}x{2 * prep.radius + 1} window "
           f"(dot spacing {prep.dot_spacing_px:.1f} px); StereoBM {nd} disparities, blockSize 21, "
           f"{cv2.getNumThreads()} OpenCV threads; MSL density {100 * res.density:.1f}%")
-    print(f"ratio msl/stereobm = {msl_fps / bm_fps:.2f}")
+    print(f"CPU: {cpu_model()}; ratio msl/stereobm = {msl_fps / bm_fps:.2f}")
     print(f"msl_fps={msl_fps:.1f} stereobm_fps={bm_fps:.1f}")
 
 

@@ -4,8 +4,10 @@ A simulated room (seed 7) is written once per preset as a capture folder. Each (
 then runs in a fresh process, as ``monobino run`` over a folder of captures would: the capture is
 read from disk, a :class:`~monobino.pipeline.DepthStream` processes it, and the result folder is
 written, frame after frame; the first frame (compilation, caches, model load) is left out of the
-means. Peak memory is the process's maximum resident set. Last line:
-``default_fps_full=<x> default_fps_half=<y>``.
+means. Peak memory is the process's maximum resident set. It prints the CPU model and, per preset,
+the default's processing time as a multiple of ``sgbm+fill``'s in the same run (absolute times differ
+up to 2× between machines of one kind). Last line: ``default_fps_full=<x> default_fps_half=<y>
+with_files_fps_full=… with_files_fps_half=… default_vs_sgbm_full=<r> default_vs_sgbm_half=<r>``.
 
     .venv/bin/python benchmarks/pipeline_speed.py [--frames 4] [--methods ...]
 """
@@ -68,9 +70,12 @@ def main() -> None:
     from monobino.pipeline import DEFAULT_METHOD, NETWORK_METHODS
     from monobino.rig import preset
     from monobino.simulate import SceneConfig, SimConfig, simulate_capture
+    from monobino.threads import available_cpus, cpu_model
 
     methods = args.methods or [DEFAULT_METHOD, "guided-sgm", "sgbm+fill", "msl"] + list(NETWORK_METHODS[:1])
     fps = {}
+    per_frame: dict[tuple[str, str], float] = {}
+    print(f"CPU: {cpu_model()}, {available_cpus()} CPUs for this process")
     with tempfile.TemporaryDirectory() as tmp:
         print("| preset | method | " + " | ".join(STAGES) + " | processing s / frame | fps | with files s / frame | fps "
               "| peak GB |")
@@ -91,6 +96,7 @@ def main() -> None:
                 stages = " | ".join(f"{m.get(s, 0.0):.3f}" for s in STAGES)
                 print(f"| {w}x{h} | {method} | {stages} | {m['process']:.3f} | {1 / m['process']:.2f} | "
                       f"{m['frame']:.3f} | {1 / m['frame']:.2f} | {rec['peak_mb'] / 1024:.2f} |", flush=True)
+                per_frame[name, method] = m["process"]
                 if method == DEFAULT_METHOD:
                     fps[name] = (1 / m["process"], 1 / m["frame"])
     print(f"default method: {DEFAULT_METHOD}; stage times in seconds, means over frames 2..{args.frames}; "
@@ -98,8 +104,14 @@ def main() -> None:
     print("processing: DepthStream.process, a camera loop's frame (images in memory, depth out); with files: "
           "the capture read from disk and the whole result folder written, as `monobino run DIR` does")
     nan = (float("nan"), float("nan"))
+    ratio = {}
+    for name in args.presets:
+        if (name, DEFAULT_METHOD) in per_frame and (name, "sgbm+fill") in per_frame:
+            ratio[name] = per_frame[name, DEFAULT_METHOD] / per_frame[name, "sgbm+fill"]
+            print(f"{name}: the default's processing time is {ratio[name]:.2f}x sgbm+fill's in this run")
     print(f"default_fps_full={fps.get('full', nan)[0]:.2f} default_fps_half={fps.get('half', nan)[0]:.2f} "
-          f"with_files_fps_full={fps.get('full', nan)[1]:.2f} with_files_fps_half={fps.get('half', nan)[1]:.2f}")
+          f"with_files_fps_full={fps.get('full', nan)[1]:.2f} with_files_fps_half={fps.get('half', nan)[1]:.2f} "
+          f"default_vs_sgbm_full={ratio.get('full', nan[0]):.2f} default_vs_sgbm_half={ratio.get('half', nan[0]):.2f}")
 
 
 if __name__ == "__main__":

@@ -16,7 +16,8 @@ SMOKE = {
     "network_speed.py": (["--repeats", "1", "--threads", "1"], r"network_s=[\d.]+ pipeline_s=[\d.]+ guided_sgm_s=[\d.]+"),
     "network_iterations.py": (["--iters", "2", "--procedural", "1", "--rooms", "1"], r"best_iters=2"),
     "pipeline_speed.py": (["--frames", "2", "--presets", "half", "--methods", "sgbm+fill"],
-                          r"default_fps_full=nan default_fps_half=nan with_files_fps_full=nan with_files_fps_half=nan"),
+                          r"CPU: .+\n(.|\n)*default_fps_full=nan default_fps_half=nan with_files_fps_full=nan "
+                          r"with_files_fps_half=nan default_vs_sgbm_full=nan default_vs_sgbm_half=nan"),
     "table1.py": (["--methods", "raft-om-g-cs", "--pairs", "1"], r"raft-om-g-cs +EPE x[\d.]+"),
     "trusted_depth.py": (["{captures}", "--methods", "sgbm+fill"], r"range_failures=0"),
 }
