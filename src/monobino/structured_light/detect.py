@@ -73,13 +73,28 @@ def detect_dots(img: np.ndarray, dot_px: int = 3, k_noise: float = 2.0, rel_peak
     Returns:
         (H, W) uint8 in {0, 1}.
     """
+    th, sigma = smoothed_response(img, dot_px, smooth_px, noise_window)
+    return threshold_dots(th, sigma, dot_px, k_noise, rel_peak)
+
+
+def smoothed_response(img: np.ndarray, dot_px: int, smooth_px: float,
+                      noise_window: tuple[slice, slice] | None = None) -> tuple[np.ndarray, float]:
+    """The matched filter and the white top-hat of :func:`detect_dots`, and the noise it measures.
+
+    Returns:
+        (H, W) float32 top-hat of the smoothed image, image units; the smoothed image's noise
+        sigma (:func:`noise_sigma`, within ``noise_window``).
+    """
     f = np.ascontiguousarray(img, dtype=np.float32)
     if smooth_px > 0:
         f = cv2.GaussianBlur(f, (0, 0), smooth_px)
-    th = dot_response(f, dot_px)
-    s = noise_sigma(f if noise_window is None else f[noise_window])
+    return dot_response(f, dot_px), noise_sigma(f if noise_window is None else f[noise_window])
+
+
+def threshold_dots(th: np.ndarray, sigma: float, dot_px: int, k_noise: float, rel_peak: float) -> np.ndarray:
+    """:func:`detect_dots`'s test on a top-hat ``th`` with noise ``sigma``: (H, W) uint8 in {0, 1}."""
     peak = cv2.dilate(th, cv2.getStructuringElement(cv2.MORPH_RECT, (dot_px, dot_px)), borderType=cv2.BORDER_REPLICATE)
-    return ((th > k_noise * max(s, 1e-6)) & (th >= rel_peak * peak)).view(np.uint8)
+    return ((th > k_noise * max(sigma, 1e-6)) & (th >= rel_peak * peak)).view(np.uint8)
 
 
 def repair_dots(img: np.ndarray, open_px: int = 5, k_noise: float = 4.0, grow_px: int = 1) -> np.ndarray:

@@ -24,7 +24,7 @@ import numpy as np
 def edge_check(shift: np.ndarray, live: np.ndarray, ref: np.ndarray, side: int, reach: int, band_px: float,
                min_score: float, hole_px: int = 7, relative: float = 0.5,
                inside: np.ndarray | None = None, strict: np.ndarray | None = None,
-               strict_px: int = 4) -> tuple[np.ndarray, np.ndarray]:
+               strict_px: int = 4) -> np.ndarray:
     """Drop the shifts that a small window does not confirm near depth edges and holes.
 
     Args:
@@ -48,7 +48,7 @@ def edge_check(shift: np.ndarray, live: np.ndarray, ref: np.ndarray, side: int, 
             than ``band_px`` or of a hole; None = none.
 
     Returns:
-        (H, W) float32, ``shift`` with the dropped pixels NaN; (H, W) bool, the checked pixels.
+        (H, W) float32, ``shift`` with the dropped pixels NaN.
     """
     h, w = shift.shape
     ok = np.isfinite(shift)
@@ -84,7 +84,7 @@ def edge_check(shift: np.ndarray, live: np.ndarray, ref: np.ndarray, side: int, 
         hi_s = cv2.dilate(np.where(ok, shift, np.float32(-np.inf)).astype(np.float32), ks, borderType=cv2.BORDER_REPLICATE)
         with np.errstate(invalid="ignore"):
             out[strict & ok & ((hi_s - lo_s > band_px) | (cv2.dilate(holes, ks) > 0))] = np.nan
-    return out, checked
+    return out
 
 
 def _warped_zncc(live: np.ndarray, ref: np.ndarray, shift: np.ndarray, r: int, out: np.ndarray) -> None:

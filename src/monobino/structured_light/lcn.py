@@ -2,8 +2,8 @@
 
 Where a dot peaks only ~2.5 noise sigmas above its surface (a far wall, a dark albedo, a weak
 projector), or where the room light's texture in the filterless IR image is several times brighter
-than the dots, binarising the dots loses most of them. Here both images are normalised by their local
-contrast (:func:`local_contrast`, as HyperDepth and connecting_the_dots do) and matched by the
+than the dots, binarising the dots loses most of them. Here both images' dot top-hats are normalised by
+their local contrast (:func:`local_contrast`, as HyperDepth and connecting_the_dots do) and matched by the
 correlation of the normalised images over the matching window (:func:`lcn_match`), which adds up the
 evidence of every pixel instead of thresholding each. The structured light uses it where the binary
 matcher gave no answer.
@@ -14,6 +14,8 @@ from __future__ import annotations
 import cv2
 import numba as nb
 import numpy as np
+
+from monobino.structured_light.match import lay_out_reference
 
 
 def local_contrast(img: np.ndarray, side: int, floor: float) -> np.ndarray:
@@ -48,10 +50,7 @@ def pad_reference_lcn(ref: np.ndarray, t_min: int, n_hyp: int, radius: int) -> t
     """
     H, W = ref.shape
     r = radius
-    b = np.zeros((H + 2 * r, W + 2 * r + n_hyp - 1), np.float32)
-    c0 = max(0, t_min - r)
-    c1 = min(W, W + r + t_min + n_hyp - 1)
-    b[r:r + H, c0 - t_min + r:c1 - t_min + r] = ref[:, c0:c1]
+    b = lay_out_reference(ref.astype(np.float32, copy=False), t_min, n_hyp, r, 0.0)
     k = 2 * r + 1
     energy = cv2.boxFilter(b * b, cv2.CV_32F, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
     energy = energy[r:r + H, r:r + W + n_hyp - 1]
@@ -65,7 +64,8 @@ def lcn_match(live: np.ndarray, ref_padded: np.ndarray, ref_inv_norm: np.ndarray
     windows shifted along the row.
 
     Args:
-        live: (H, W) float32, :func:`local_contrast` of the live image at the matching level.
+        live: (H, W) float32, the live image at the matching level normalised as the reference
+            was (:func:`local_contrast` of its dots' top-hat).
         ref_padded, ref_inv_norm: :func:`pad_reference_lcn` of the reference with the same
             ``t_min``, ``n_hyp`` and ``radius``.
         t_min, n_hyp, radius: as :func:`monobino.structured_light.match.block_match`.
@@ -159,8 +159,7 @@ def _lcn_rows(a, b, inv_b, r, ndisp, rows, todo, min_score, min_margin, nstrips,
                         break
                 if kb == 0 or kb == ndisp - 1:
                     continue
-                best = acc[kb] * inv_b[y, x + kb]
-                c0 = best * inv_a
+                c0 = m * inv_b[y, x + kb] * inv_a
                 if c0 < min_score:
                     continue
                 second = -1e30

@@ -167,9 +167,16 @@ def pad_reference(ref: np.ndarray, t_min: int, n_hyp: int, radius: int) -> np.nd
         column ``xp - radius + t_min + k`` of row ``yy - radius``; rows outside the reference are
         0 (no dot, as outside the live image), columns outside it never match.
     """
+    return lay_out_reference(ref.astype(np.uint8, copy=False), t_min, n_hyp, radius, _REF_OUT)
+
+
+def lay_out_reference(ref: np.ndarray, t_min: int, n_hyp: int, radius: int, outside) -> np.ndarray:
+    """A reference image laid out for a row matcher: (H + 2 radius, W + 2 radius + n_hyp - 1) of
+    ``ref``'s dtype; element ``[yy, xp + k]`` holds reference column ``xp - radius + t_min + k`` of
+    row ``yy - radius``; rows outside the reference are 0, columns outside it ``outside``."""
     H, W = ref.shape
     r = radius
-    b = np.full((H + 2 * r, W + 2 * r + n_hyp - 1), _REF_OUT, np.uint8)
+    b = np.full((H + 2 * r, W + 2 * r + n_hyp - 1), outside, ref.dtype)
     b[:r] = 0
     b[r + H:] = 0
     c0 = max(0, t_min - r)

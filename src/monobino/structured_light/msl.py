@@ -25,7 +25,7 @@ from monobino.structured_light.edges import edge_check
 from monobino.structured_light.lcn import lcn_match
 from monobino.structured_light.match import block_match
 from monobino.structured_light.config import MSLConfig, MSLResult, _check
-from monobino.structured_light.reference import PreparedReference, _detect, _downsample, _normalised, prepare_reference
+from monobino.structured_light.reference import PreparedReference, _dots, _downsample, prepare_reference
 
 
 def remove_speckles(shift: np.ndarray, t_min: int, n_hyp: int, max_size: int, max_step_px: float) -> np.ndarray:
@@ -137,7 +137,7 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
         live = cv2.warpPerspective(live, prep.homography, prep.rect_size, flags=cv2.INTER_LINEAR, borderValue=0.0)
     h, w = live.shape
     live_l = _downsample(live, prep.level)
-    live_b = _detect(live_l, config, prep.dot_spacing_px, prep.level, prep.frame)
+    live_b, live_n = _dots(live_l, config, prep.dot_spacing_px, prep.level, prep.frame, prep.lcn_side)
     r = prep.radius
     weak = min(config.weak_uniqueness, config.uniqueness)
     shift, conf = block_match(live_b, prep.padded, prep.t_min, prep.n_hyp, r, config.max_cost, weak,
@@ -149,7 +149,6 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
     if prep.lcn is not None:
         # Faint dots: the pixels without a reported binary match, matched on the contrast-normalised
         # images (kept in a frame that shows dots: together at least weak_frame_share of the pixels).
-        live_n = _normalised(live_l, config, prep.dot_spacing_px, prep.level, prep.lcn_side, prep.frame)
         t2, m2 = lcn_match(live_n, *prep.lcn, prep.t_min, prep.n_hyp, r,
                            config.lcn_min_score, config.lcn_min_margin, ~reported)
         lcn = np.isfinite(t2)
@@ -173,7 +172,7 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
     if prep.edge_side:
         shift = edge_check(shift, live_l, prep.image, prep.edge_side, r, config.edge_band_px / 2**prep.level,
                            config.edge_min_score, config.edge_hole_px, config.edge_relative, prep.inside,
-                           lcn & np.isfinite(shift), config.lcn_edge_px)[0]
+                           lcn, config.lcn_edge_px)
     conf[~np.isfinite(shift)] = 0.0
     d_m, depth, valid, conf = _shift_to_depth(_full_size(shift, prep, (h, w)), _full_conf(conf, prep, (h, w)), prep,
                                               rig, config, min_depth_m)

@@ -14,7 +14,7 @@ from monobino.cache import BoundedCache
 from monobino.errors import MonobinoWarning
 from monobino.reproject.disparity import MIN_DEPTH_M
 from monobino.rig import Rig
-from monobino.structured_light.detect import detect_dots, dot_density, dot_response, noise_sigma
+from monobino.structured_light.detect import detect_dots, dot_density, smoothed_response, threshold_dots
 from monobino.structured_light.lcn import local_contrast, pad_reference_lcn
 from monobino.structured_light.match import pad_reference
 from monobino.structured_light.config import MAX_WINDOW, MSLConfig
@@ -93,28 +93,25 @@ def _window(frame: tuple[int, int, int, int] | None, level: int = 0) -> tuple[sl
     return slice(y0, y0 + h), slice(x0, x0 + w)
 
 
-def _detect(img: np.ndarray, config: MSLConfig, dot_spacing_px: float, level: int,
-            frame: tuple[int, int, int, int] | None = None) -> np.ndarray:
-    """Dots of an image at the matching level, the same way for the reference and the live image
-    (``frame``: where a rectified grid's noise is measured, :attr:`PreparedReference.frame`)."""
+def _dots(img: np.ndarray, config: MSLConfig, dot_spacing_px: float, level: int,
+          frame: tuple[int, int, int, int] | None = None, lcn_side: int = 0) -> tuple[np.ndarray, np.ndarray | None]:
+    """An image at the matching level prepared the same way for the reference and the live image
+    (``frame``: where a rectified grid's noise is measured, :attr:`PreparedReference.frame`): its
+    binarised dots, and, for ``lcn_side`` > 0, its dots' top-hat normalised by its local contrast
+    over ``lcn_side`` pixels with the noise as the floor (for
+    :func:`~monobino.structured_light.lcn.lcn_match`; the room light's shading and coarser texture
+    go), else None."""
     spacing = dot_spacing_px / 2**level
     # The top-hat's square: 3 px where dots are a few pixels apart, 5 px where they are far apart.
-    return detect_dots(img, 3 if spacing < 10 else 5, config.k_noise, config.rel_peak, config.smooth * spacing,
-                       _window(frame, level))
+    dot_px = 3 if spacing < 10 else 5
+    th, sigma = smoothed_response(img, dot_px, config.smooth * spacing, _window(frame, level))
+    binary = threshold_dots(th, sigma, dot_px, config.k_noise, config.rel_peak)
+    return binary, local_contrast(th, lcn_side, config.lcn_floor * sigma) if lcn_side else None
 
 
-def _normalised(img: np.ndarray, config: MSLConfig, dot_spacing_px: float, level: int, side: int,
-                frame: tuple[int, int, int, int] | None = None) -> np.ndarray:
-    """An image at the matching level for :func:`monobino.structured_light.lcn.lcn_match`, the same
-    way for the reference and the live image: the dots' top-hat (what is smaller than a dot and
-    brighter than around it: the room light's shading and coarser texture go), normalised by its
-    local contrast over ``side`` pixels, the noise (measured in ``frame``) as the floor."""
-    spacing = dot_spacing_px / 2**level
-    f = np.ascontiguousarray(img, dtype=np.float32)
-    if config.smooth > 0:
-        f = cv2.GaussianBlur(f, (0, 0), config.smooth * spacing)
-    th = dot_response(f, 3 if spacing < 10 else 5)
-    return local_contrast(th, side, config.lcn_floor * noise_sigma(f[_window(frame, level) or ...]))
+def _odd(length_px: float, least: int) -> int:
+    """The odd window side nearest ``length_px``, at least ``least``."""
+    return max(least, 2 * int(round((length_px - 1) / 2)) + 1)
 
 
 def prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig = MSLConfig(),
@@ -152,8 +149,7 @@ def _prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig, min_d
     level = 0
     while spacing / 2**level > config.max_dot_spacing_px and level < 3:
         level += 1
-    win = config.window or 2 * int(round((np.sqrt(config.dots_per_window) * spacing / 2**level - 1) / 2)) + 1
-    win = max(win, 5)
+    win = max(5, config.window or _odd(np.sqrt(config.dots_per_window) * spacing / 2**level, 5))
     ct_min, cn = _shift_range(geo, config, min_depth_m, level)
     n_dots = int(round(density * reference.size))
     if n_dots < MIN_REFERENCE_DOTS or win > MAX_WINDOW:
@@ -164,19 +160,15 @@ def _prepare_reference(reference: np.ndarray, rig: Rig, config: MSLConfig, min_d
                                  z_factor, inv, f_b, False, geo.size if H is not None else None, frame)
     else:
         ref_l = _downsample(ref, level)
-        ref_b = _detect(ref_l, config, spacing, level, frame)
+        lcn_side = _odd(config.lcn_window * spacing / 2**level, 3) if config.lcn_window > 0 else 0
+        ref_b, ref_n = _dots(ref_l, config, spacing, level, frame, lcn_side)
         padded = pad_reference(ref_b, ct_min, cn, win // 2)
-        side = 0
-        if config.edge_window > 0:
-            side = max(5, 2 * int(round((config.edge_window * spacing / 2**level - 1) / 2)) + 1)
+        side = _odd(config.edge_window * spacing / 2**level, 5) if config.edge_window > 0 else 0
         inside = None
         if H is not None:
             ones = cv2.warpPerspective(np.ones(rig.ir.size[::-1], np.float32), H, geo.size, flags=cv2.INTER_NEAREST)
             inside = _downsample(ones, level) > 0.999
-        lcn, lcn_side = None, 0
-        if config.lcn_window > 0:
-            lcn_side = max(3, 2 * int(round((config.lcn_window * spacing / 2**level - 1) / 2)) + 1)
-            lcn = pad_reference_lcn(_normalised(ref_l, config, spacing, level, lcn_side, frame), ct_min, cn, win // 2)
+        lcn = None if ref_n is None else pad_reference_lcn(ref_n, ct_min, cn, win // 2)
         prep = PreparedReference(level, win // 2, ct_min, cn, padded, float(spacing), H, back, z_factor, inv, f_b,
                                  True, geo.size if H is not None else None, frame, side, ref_l if side else None,
                                  inside, lcn, lcn_side)
