@@ -196,3 +196,57 @@ def _band_costs(cl, cr, hints, lo, nd, half, br, mult, lam, sigma, cost):
                                                    + np.float32(0.5)))
                     else:
                         out[k] = COST_SCALE
+
+
+@nb.njit(inline="always")
+def _gsm(c, d, g, lam, sigma):
+    """GSM on the score S - C at disparity d of a pixel with hint g: C' = S - lam exp(-(d - g)^2 /
+    2 sigma^2) (S - C), rounded (the caller leaves C' = S beyond 7 sigma)."""
+    f = np.float32(lam * np.exp(-((d - g) ** 2) / (2 * sigma * sigma)))
+    return np.int16(np.floor(np.float32(COST_SCALE) - f * np.float32(COST_SCALE - c) + np.float32(0.5)))
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _full_costs(cl, cr, hints, nd, half, br, mult, lam, sigma, chunks):
+    """(H, W, nd) int16 cost volume of the whole range: :func:`_cost_px` at every pixel. The image is
+    cut into ``chunks`` bands of rows, matched in parallel; within a band the block's column sums
+    slide down the rows (one row in, one out) and its box slides along each row."""
+    h, w = cl.shape
+    cost = np.empty((h, w, nd), np.int16)
+    step = (h + chunks - 1) // chunks
+    for c in nb.prange(chunks):
+        y0, y1 = c * step, min(h, (c + 1) * step)
+        if y0 >= y1:
+            continue
+        vsum = np.empty((w, nd), np.int16)
+        tmp = np.empty(nd, np.int16)
+        s = np.empty(nd, np.int32)
+        for x in range(w):
+            _row_sums(cl, cr, y0, x, nd, half, br, tmp, vsum[x])
+        for y in range(y0, y1):
+            if y > y0:
+                for x in range(w):
+                    _advance_px(cl, cr, y - 1, 1, x, nd, half, br, tmp, vsum[x])
+            s[:] = 0
+            for i in range(-br, br + 1):
+                xi = min(max(i, 0), w - 1)
+                for d in range(nd):
+                    s[d] += vsum[xi, d]
+            for x in range(w):
+                if x > 0:
+                    xin, xout = min(x + br, w - 1), max(x - br - 1, 0)
+                    for d in range(nd):
+                        s[d] += vsum[xin, d] - vsum[xout, d]
+                out = cost[y, x]
+                for d in range(nd):
+                    out[d] = np.int16((s[d] * mult + 32768) >> 16)
+                g = hints[y, x]
+                if np.isfinite(g):
+                    # Beyond 7 sigma the Gaussian times the largest score is below half a unit: C' = S
+                    # exactly. A hint beyond the search range (a near surface, a scaled training crop)
+                    # leaves every cost at S.
+                    glo = min(max(0, int(np.ceil(g - 7 * sigma))), nd)
+                    ghi = min(nd, int(np.floor(g + 7 * sigma)) + 1)
+                    for d in range(nd):
+                        out[d] = _gsm(out[d], d, g, lam, sigma) if glo <= d < ghi else COST_SCALE
+    return cost

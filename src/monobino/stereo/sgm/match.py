@@ -1,20 +1,18 @@
 """Guided SGM end to end: the whole range at once, or coarse to fine (half size first, then each
-pixel's band at full size), with the path-sum buffers kept between frames."""
+pixel's band at full size)."""
 
 from __future__ import annotations
 
-import threading
 import warnings
-from contextlib import contextmanager
 
 import cv2
+import numba as nb
 import numpy as np
 
-from monobino.cache import BoundedCache
 from monobino.errors import MonobinoError, check_image, check_same_size
 from monobino.stereo.sgm.config import GuidedSGMConfig
-from monobino.stereo.sgm.costs import BAND, COST_SCALE, _band_costs, _census
-from monobino.stereo.sgm.paths import _band_sweeps, _sweep
+from monobino.stereo.sgm.costs import BAND, COST_SCALE, _band_costs, _census, _full_costs
+from monobino.stereo.sgm.paths import _band_sweeps, _full_sweeps
 from monobino.stereo.sgm.selection import _select
 
 
@@ -45,24 +43,6 @@ def _bands(coarse: np.ndarray, shape: tuple[int, int], nk: int, nd: int, margin:
     wide = hi - lo + 1 > nk
     lo[wide] = np.rint(up[2][wide]).astype(np.int32) - nk // 2
     return np.clip(lo, 0, max(nd - nk, 0)).astype(np.int32)
-
-
-_BUFFERS: BoundedCache[np.ndarray] = BoundedCache(4)
-_BUFFER_LOCK = threading.Lock()
-
-
-@contextmanager
-def _path_sum_buffer(shape: tuple[int, ...]):
-    """An int16 path-sum volume, kept for the next frame of the same size (one per level of
-    coarse-to-fine matching): frame after frame, the volume is neither allocated nor faulted in
-    again. A second thread matching at the same time gets a volume of its own."""
-    if not _BUFFER_LOCK.acquire(blocking=False):
-        yield np.empty(shape, np.int16)
-        return
-    try:
-        yield _BUFFERS.get(shape, lambda: np.empty(shape, np.int16))
-    finally:
-        _BUFFER_LOCK.release()
 
 
 def guided_sgm_disparity(left: np.ndarray, right: np.ndarray, num_disparities: int, hints: np.ndarray | None = None,
@@ -147,10 +127,5 @@ def _match(left, right, nd, hints, config, lo):
         cost = np.empty((left.shape[0], left.shape[1], BAND), np.int16)
         _band_costs(cl, cr, hints, lo, nd, half, br, mult, lam, sigma, cost)
         return _select(_band_sweeps(cost, lo, left, p1, p2, edge), lo, nd, uniqueness, lr, border)
-    # One (H, W, D) int16 volume: the sum of the 8 paths' costs. Matching costs are computed on the
-    # fly, row by row, in each of the two sweeps.
-    with _path_sum_buffer((left.shape[0], left.shape[1], nd)) as acc:
-        acc[:] = 0
-        _sweep(cl, cr, left, hints, nd, half, br, mult, lam, sigma, p1, p2, edge, 1, True, acc)
-        _sweep(cl, cr, left, hints, nd, half, br, mult, lam, sigma, p1, p2, edge, -1, False, acc)
-        return _select(acc, np.zeros(left.shape, np.int32), nd, uniqueness, lr, border)
+    cost = _full_costs(cl, cr, hints, nd, half, br, mult, lam, sigma, 4 * nb.get_num_threads())
+    return _select(_full_sweeps(cost, left, p1, p2, edge), np.zeros(left.shape, np.int32), nd, uniqueness, lr, border)

@@ -8,89 +8,14 @@ from concurrent.futures import ThreadPoolExecutor
 import numba as nb
 import numpy as np
 
-from monobino.stereo.sgm.costs import BAND, _OUT_OF_BAND, _column_sums, _cost_px
-
-
-@nb.njit(inline="always", boundscheck=False)
-def _step(c, prev, out, p1, p2):
-    """One SGM path step: out = c + min(prev, prev±1 + p1, min(prev) + p2) - min(prev)."""
-    nd = c.shape[0]
-    m = prev[0]
-    for d in range(1, nd):
-        m = min(m, prev[d])
-    far = np.int16(m + p2)
-    out[0] = np.int16(c[0] + min(min(prev[0], np.int16(prev[1] + p1)), far) - m)
-    for d in range(1, nd - 1):
-        out[d] = np.int16(c[d] + min(min(prev[d], np.int16(min(prev[d - 1], prev[d + 1]) + p1)), far) - m)
-    out[nd - 1] = np.int16(c[nd - 1] + min(min(prev[nd - 1], np.int16(prev[nd - 2] + p1)), far) - m)
+from monobino.stereo.sgm.costs import _OUT_OF_BAND
+from monobino.stereo.sgm.simd import LANES, band_start, band_step
 
 
 @nb.njit(inline="always")
 def _p2(grey, y0, x0, y1, x1, p1, p2, edge_scale):
     """The large penalty between two neighbours, lowered across a grey-level edge."""
     return np.int16(max(p1 + 1, np.floor(np.float32(p2) / (1 + abs(grey[y0, x0] - grey[y1, x1]) / edge_scale))))
-
-
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def _vertical_row(vsum, y, dy, first, grey, hints, lam, sigma, mult, br, p1, p2, edge_scale, cost, prev, cur, acc):
-    """Row y of the three paths from row y - dy, all pixels in parallel: acc[y] += their sum."""
-    w, nd = vsum.shape
-    for x in nb.prange(w):
-        _cost_px(vsum, y, x, hints, lam, sigma, mult, br, cost[x])
-        for k in range(3):
-            xs = x - (k - 1)
-            if first or xs < 0 or xs >= w:
-                cur[k, x] = cost[x]
-            else:
-                _step(cost[x], prev[k, xs], cur[k, x], p1, _p2(grey, y, x, y - dy, xs, p1, p2, edge_scale))
-        for d in range(nd):
-            acc[y, x, d] += cur[0, x, d] + cur[1, x, d] + cur[2, x, d]
-
-
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def _horizontal_row(cost, grey, y, p1, p2, edge_scale, hbuf, acc):
-    """Row y of the left-to-right and right-to-left paths, the two directions in parallel:
-    acc[y] += their sum."""
-    w, nd = cost.shape
-    for k in nb.prange(2):
-        pp = np.empty((2, nd), np.int16)  # ping-pong by index: parallel loops must not rebind arrays
-        x0, step = (0, 1) if k == 0 else (w - 1, -1)
-        pp[0] = cost[x0]
-        hbuf[k, x0] = cost[x0]
-        j = 0
-        x = x0 + step
-        while 0 <= x < w:
-            _step(cost[x], pp[j], pp[1 - j], p1, _p2(grey, y, x, y, x - step, p1, p2, edge_scale))
-            hbuf[k, x] = pp[1 - j]
-            j = 1 - j
-            x += step
-    for x in nb.prange(w):
-        for d in range(nd):
-            acc[y, x, d] += hbuf[0, x, d] + hbuf[1, x, d]
-
-
-@nb.njit(cache=True)
-def _sweep(cl, cr, grey, hints, nd, half, br, mult, lam, sigma, p1, p2, edge_scale, dy, horizontal, acc):
-    """Row after row in direction ``dy``: the matching costs of the row (computed on the fly), the
-    three paths that come from the previous row (two diagonals and the vertical) and, with
-    ``horizontal``, the two along the row: acc += their sum (acc starts at 0)."""
-    h, w = grey.shape
-    vsum = np.empty((w, nd), np.int16)
-    cost = np.empty((w, nd), np.int16)
-    tmp = np.empty((w, nd), np.int16)
-    bufs = np.empty((2, 3, w, nd), np.int16)
-    hbuf = np.empty((2, w, nd), np.int16)
-    y0 = 0 if dy == 1 else h - 1
-    i = 0
-    y = y0
-    while 0 <= y < h:
-        _column_sums(cl, cr, y, dy, y == y0, nd, half, br, tmp, vsum)
-        _vertical_row(vsum, y, dy, y == y0, grey, hints, lam, sigma, mult, br, p1, p2, edge_scale, cost,
-                      bufs[i], bufs[1 - i], acc)
-        if horizontal:
-            _horizontal_row(cost, grey, y, p1, p2, edge_scale, hbuf, acc)
-        i = 1 - i
-        y += dy
 
 
 _DIRECTIONS = np.array([[0, 1], [1, 0], [1, 1], [1, -1], [0, -1], [-1, 0], [-1, -1], [-1, 1]])
@@ -113,68 +38,48 @@ def _p2_maps(grey, p1, p2, edge_scale):
     return out
 
 
-@nb.njit(inline="always", boundscheck=False, error_model="numpy")
-def _band_step(cost, lo, y, x, ys, xs, p2, p1, buf, p, sp, sc, tot):
-    """:func:`_step` between bands, pixel (y, x) from its previous pixel (ys, xs), whose path vector
-    is ``buf[p, sp, xs]`` and whose band starts lo[ys, xs]: this pixel's vector goes to
-    ``buf[p, sc, x]`` and is added to ``tot``. Path vectors are padded (3K + 3): the band at
-    K + 1 .. 2K, :data:`_OUT_OF_BAND` around it (written once), so that any shift of the bands is
-    read without branches; K is the constant :data:`BAND`, which lets the compiler unroll the band."""
-    nk = BAND
-    m = buf[p, sp, xs, nk + 1]
-    for k in range(nk + 2, 2 * nk + 1):
-        m = min(m, buf[p, sp, xs, k])
-    far = np.int16(m + p2)
-    o = nk + 1 + min(max(lo[y, x] - lo[ys, xs], -nk - 1), nk + 1)  # buf[.., o + k]: the previous pixel at lo + k
-    for k in range(nk):
-        v = np.int16(cost[y, x, k] + min(min(buf[p, sp, xs, o + k], np.int16(
-            min(buf[p, sp, xs, o + k - 1], buf[p, sp, xs, o + k + 1]) + p1)), far) - m)
-        buf[p, sc, x, nk + 1 + k] = v
-        tot[k] += v
-
-
-@nb.njit(inline="always", boundscheck=False)
-def _band_start(cost, y, x, buf, p, sc, tot):
-    """A path's first pixel: its costs."""
-    for k in range(BAND):
-        buf[p, sc, x, BAND + 1 + k] = cost[y, x, k]
-        tot[k] += cost[y, x, k]
-
-
-@nb.njit(cache=True, boundscheck=False, error_model="numpy", nogil=True)
+@nb.njit(cache=True, boundscheck=False, nogil=True)
 def _band_paths(cost, lo, p2maps, dy, p1, acc):
     """acc = the sum of the four paths that run down (``dy`` = 1: from above and from the left) or
     up (-1: from below and from the right), in one pass over the rows. ``p2maps`` (8, H, W) are the
-    large penalties of :data:`_DIRECTIONS` (:func:`_p2_maps`)."""
-    h, w = cost.shape[:2]
-    nk = BAND
+    large penalties of :data:`_DIRECTIONS` (:func:`_p2_maps`).
+
+    A path step compares the disparities that the two neighbours' bands share; one outside the
+    previous pixel's band is reachable only by the large step. Path vectors are padded (3K + 4): the
+    band at K + 2 .. 2K + 1, :data:`_OUT_OF_BAND` around it (written once), so that any shift of the
+    bands is read as one vector, without branches (:func:`monobino.stereo.sgm.simd.band_step`)."""
+    h, w, nk = cost.shape
     first = 0 if dy == 1 else 4  # _DIRECTIONS[first]: along the row; the next three: from the previous row
-    buf = np.full((4, 2, w, 3 * nk + 3), _OUT_OF_BAND, np.int16)
-    tot = np.empty(nk, np.int16)
+    pad = 3 * nk + 4
+    # One padded vector per path and pixel: along the row by the column's parity, the three from
+    # the previous row by the row's parity.
+    buf = np.full((4, 2, w, pad), _OUT_OF_BAND, np.int16)
     for i in range(h):
         y = i if dy == 1 else h - 1 - i
         s = y & 1
         for t in range(w):
             x = t if dy == 1 else w - 1 - t
-            tot[:] = 0
-            xs = x - dy
-            if 0 <= xs < w:  # along the row: a pixel's vector is in buf[0, parity of its column]
-                _band_step(cost, lo, y, x, y, xs, p2maps[first, y, x], p1, buf, 0, xs & 1, x & 1, tot)
-            else:
-                _band_start(cost, y, x, buf, 0, x & 1, tot)
-            for p in range(1, 4):
-                ys, xs = y - dy, x - _DIRECTIONS[first + p, 1]
-                if 0 <= ys < h and 0 <= xs < w:
-                    _band_step(cost, lo, y, x, ys, xs, p2maps[first + p, y, x], p1, buf, p, 1 - s, s, tot)
+            at = (y * w + x) * nk  # this pixel's band in cost and acc
+            for p in range(4):
+                if p == 0:
+                    ys, xs, par, prev_par = y, x - dy, x & 1, (x - dy) & 1
                 else:
-                    _band_start(cost, y, x, buf, p, s, tot)
-            for k in range(nk):
-                acc[y, x, k] = tot[k]
+                    ys, xs, par, prev_par = y - dy, x - _DIRECTIONS[first + p, 1], s, 1 - s
+                dst = ((p * 2 + par) * w + x) * pad + nk + 2
+                if 0 <= ys < h and 0 <= xs < w:
+                    src = ((p * 2 + prev_par) * w + xs) * pad
+                    o = nk + 2 + min(max(lo[y, x] - lo[ys, xs], -nk - 1), nk + 1)  # buf[src + o + k]: lo[y, x] + k
+                    band_step(buf, src + nk + 2, src + o, dst, cost, at, acc, at, p == 0, p1,
+                              p2maps[first + p, y, x])
+                else:
+                    band_start(cost, at, buf, dst, acc, at, p == 0)
 
 
 def _band_sweeps(cost, lo, grey, p1, p2, edge_scale):
     """(H, W, K) int16 sum of the 8 paths at the fine level: the four that run down in one thread,
     the four that run up in another."""
+    if cost.shape[2] != LANES:
+        raise ValueError(f"band paths: a band of {LANES} disparities (one vector), got {cost.shape[2]}")
     p2maps = _p2_maps(grey, p1, p2, edge_scale)
     down, up = np.empty_like(cost), np.empty_like(cost)
     with ThreadPoolExecutor(2) as pool:
@@ -182,3 +87,73 @@ def _band_sweeps(cost, lo, grey, p1, p2, edge_scale):
             f.result()
     down += up
     return down
+
+
+@nb.njit(inline="always", boundscheck=False)
+def _full_step(c, prev, out, p1, p2):
+    """One SGM path step: out = c + min(prev, prev±1 + p1, min(prev) + p2) - min(prev), on path
+    vectors padded with :data:`_OUT_OF_BAND` at both ends (disparity d at index d + 1), so that the
+    loop has no special first and last disparity (and vectorises)."""
+    nd = c.shape[0]
+    m = prev[1]
+    for d in range(2, nd + 1):
+        m = min(m, prev[d])
+    far = np.int16(m + p2)
+    for d in range(nd):
+        out[d + 1] = np.int16(c[d] + min(min(prev[d + 1], np.int16(min(prev[d], prev[d + 2]) + p1)), far) - m)
+
+
+@nb.njit(cache=True, boundscheck=False, nogil=True)
+def _full_paths(cost, p2maps, dy, p1, acc, add):
+    """The whole range's four paths that run down (``dy`` = 1: from above and from the left) or up
+    (-1: from below and from the right), in one pass over the rows: acc = their sum (``add``: acc +=)."""
+    h, w, nd = cost.shape
+    first = 0 if dy == 1 else 4  # _DIRECTIONS[first]: along the row; the next three: from the previous row
+    rows = np.full((3, 2, w, nd + 2), _OUT_OF_BAND, np.int16)  # the three from the previous row, by row parity
+    along = np.full((2, nd + 2), _OUT_OF_BAND, np.int16)  # along the row, by column parity
+    for i in range(h):
+        y = i if dy == 1 else h - 1 - i
+        s = y & 1
+        for t in range(w):
+            x = t if dy == 1 else w - 1 - t
+            c = cost[y, x]
+            a = along[t & 1]
+            if t == 0:
+                a[1:nd + 1] = c
+            else:
+                _full_step(c, along[1 - (t & 1)], a, p1, p2maps[first, y, x])
+            out = acc[y, x]
+            for d in range(nd):
+                out[d] = (out[d] if add else np.int16(0)) + a[d + 1]
+            for p in range(3):
+                v = rows[p, s, x]
+                xs = x - _DIRECTIONS[first + 1 + p, 1]
+                if i == 0 or xs < 0 or xs >= w:
+                    v[1:nd + 1] = c
+                else:
+                    _full_step(c, rows[p, 1 - s, xs], v, p1, p2maps[first + 1 + p, y, x])
+                for d in range(nd):
+                    out[d] += v[d + 1]
+
+
+_SWEEPS_IN_PARALLEL_BYTES = 64 << 20
+"""A cost volume up to this size gets its two sweeps in two threads (each into a volume of its own);
+a larger one (the whole range of a large image, coarse to fine turned off) gets them one after the
+other into one volume."""
+
+
+def _full_sweeps(cost, grey, p1, p2, edge_scale):
+    """(H, W, D) int16 sum of the 8 paths over the whole range: the four that run down and the four
+    that run up, in two threads (:data:`_SWEEPS_IN_PARALLEL_BYTES`)."""
+    p2maps = _p2_maps(grey, p1, p2, edge_scale)
+    acc = np.empty_like(cost)
+    if cost.nbytes > _SWEEPS_IN_PARALLEL_BYTES:
+        _full_paths(cost, p2maps, 1, p1, acc, False)
+        _full_paths(cost, p2maps, -1, p1, acc, True)
+        return acc
+    up = np.empty_like(cost)
+    with ThreadPoolExecutor(2) as pool:
+        for f in [pool.submit(_full_paths, cost, p2maps, dy, p1, vol, False) for dy, vol in ((1, acc), (-1, up))]:
+            f.result()
+    acc += up
+    return acc
