@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from llvmlite import ir
 from numba import types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 LANES = 8
@@ -51,10 +52,6 @@ def _splat(builder, x):
     return builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(ir.IntType(32), LANES), [0] * LANES))
 
 
-def _is_int16_c_array(t):
-    return isinstance(t, types.Array) and t.dtype == types.int16 and t.layout == "C"
-
-
 @intrinsic
 def band_step(typingctx, buf, band_at, shifted_at, dst_at, cost, cost_at, tot, tot_at, first, p1, p2):
     """One path step between bands, on whole vectors (:func:`monobino.stereo.sgm.paths._band_paths`).
@@ -65,7 +62,7 @@ def band_step(typingctx, buf, band_at, shifted_at, dst_at, cost, cost_at, tot, t
     ``buf[dst_at : dst_at + LANES]`` and is added to ``tot[tot_at : tot_at + LANES]`` (``first``:
     written there instead). Offsets are flat element indices of C-contiguous int16 arrays; ``p1`` and
     ``p2`` are int16 penalties."""
-    if not all(_is_int16_c_array(a) for a in (buf, cost, tot)):
+    if not all(_is_c_array(a, types.int16) for a in (buf, cost, tot)):
         return None
     sig = types.void(buf, types.intp, types.intp, types.intp, cost, types.intp, tot, types.intp, types.boolean,
                      types.int16, types.int16)
@@ -95,7 +92,7 @@ def band_step(typingctx, buf, band_at, shifted_at, dst_at, cost, cost_at, tot, t
 def band_start(typingctx, cost, cost_at, buf, dst_at, tot, tot_at, first):
     """A path's first pixel on whole vectors: its costs ``cost[cost_at ..]`` go to ``buf[dst_at ..]``
     and are added to ``tot[tot_at ..]`` (``first``: written there)."""
-    if not all(_is_int16_c_array(a) for a in (cost, buf, tot)):
+    if not all(_is_c_array(a, types.int16) for a in (cost, buf, tot)):
         return None
     sig = types.void(cost, types.intp, buf, types.intp, tot, types.intp, types.boolean)
 
@@ -107,6 +104,74 @@ def band_start(typingctx, cost, cost_at, buf, dst_at, tot, tot_at, first):
         tot_ptr = _pointer(context, builder, tty, tot_v, tot_at)
         total = builder.select(first_v, c, builder.add(_load(builder, tot_ptr), c))
         builder.store(total, tot_ptr, align=2)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def popcount(typingctx, x):
+    """Number of set bits of a uint64 (one instruction where the CPU has it)."""
+    sig = types.uint64(types.uint64)
+
+    def codegen(context, builder, signature, args):
+        fn = builder.module.declare_intrinsic("llvm.ctpop", [ir.IntType(64)])
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+def _is_c_array(t, dtype):
+    return isinstance(t, types.Array) and t.dtype == dtype and t.layout == "C"
+
+
+def _hamming(context, builder, code, crty, cr, cr_at):
+    """<LANES x i64> popcount(code ^ cr[cr_at + LANES - 1 - k]) for k = 0 .. LANES - 1."""
+    i64x, i32x = ir.VectorType(ir.IntType(64), LANES), ir.VectorType(ir.IntType(32), LANES)
+    data = context.make_array(crty)(context, builder, value=cr).data
+    codes = builder.load(builder.bitcast(builder.gep(data, [cr_at]), i64x.as_pointer()), align=8)
+    codes = builder.shuffle_vector(codes, codes, ir.Constant(i32x, list(range(LANES - 1, -1, -1))))
+    v = builder.insert_element(ir.Constant(i64x, None), code, ir.Constant(ir.IntType(32), 0))
+    splat = builder.shuffle_vector(v, v, ir.Constant(i32x, [0] * LANES))
+    ctpop = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i64x, [i64x]), f"llvm.ctpop.v{LANES}i64")
+    return builder.call(ctpop, [builder.xor(codes, splat)])
+
+
+@intrinsic
+def hamming_add(typingctx, code, cr, cr_at, acc, acc_at, negate):
+    """``acc[acc_at + k] ±= popcount(code ^ cr[cr_at + LANES - 1 - k])`` for the LANES k at once: a
+    left census code against LANES right codes, the nearest (largest index) first, as disparities
+    k read them. ``cr``: C-contiguous uint64 array; ``acc``: C-contiguous int32 array (``negate``:
+    subtracted)."""
+    if not (_is_c_array(cr, types.uint64) and _is_c_array(acc, types.int32)):
+        return None
+    sig = types.void(types.uint64, cr, types.intp, acc, types.intp, types.boolean)
+
+    def codegen(context, builder, signature, args):
+        code_v, cr_v, cr_at, acc_v, acc_at, negate_v = args
+        i32x = ir.VectorType(ir.IntType(32), LANES)
+        bits = builder.trunc(_hamming(context, builder, code_v, signature.args[1], cr_v, cr_at), i32x)
+        data = context.make_array(signature.args[3])(context, builder, value=acc_v).data
+        ptr = builder.bitcast(builder.gep(data, [acc_at]), i32x.as_pointer())
+        old = builder.load(ptr, align=4)
+        builder.store(builder.select(negate_v, builder.sub(old, bits), builder.add(old, bits)), ptr, align=4)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def hamming_store(typingctx, code, cr, cr_at, out, out_at):
+    """``out[out_at + k] = popcount(code ^ cr[cr_at + LANES - 1 - k])`` for the LANES k at once, as
+    int16 (:func:`hamming_add`)."""
+    if not (_is_c_array(cr, types.uint64) and _is_c_array(out, types.int16)):
+        return None
+    sig = types.void(types.uint64, cr, types.intp, out, types.intp)
+
+    def codegen(context, builder, signature, args):
+        code_v, cr_v, cr_at, out_v, out_at = args
+        bits = builder.trunc(_hamming(context, builder, code_v, signature.args[1], cr_v, cr_at), _VEC)
+        builder.store(bits, _pointer(context, builder, signature.args[3], out_v, out_at), align=2)
         return context.get_dummy_value()
 
     return sig, codegen
