@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+import hashlib
+
 import cv2
 import numba as nb
 import numpy as np
 
+from monobino.cache import BoundedCache
+
 from monobino.rig import Rig
 from monobino.rig.camera import PinholeCamera
-from monobino.rig.rig import transform_points
+
+
+CRACK_TOL = 0.02
+"""Relative depth agreement of a crack's two sides (and twice this: an occluder's margin)."""
 
 
 @nb.njit(cache=True)
@@ -74,7 +81,7 @@ def _fill_runs(z, max_len, out):
 
 
 def forward_warp_depth(points: np.ndarray, camera: PinholeCamera, K: np.ndarray | None = None,
-                       R: np.ndarray | None = None, fill_cracks: bool = True, rel_tol: float = 0.02,
+                       R: np.ndarray | None = None, fill_cracks: bool = True, rel_tol: float = CRACK_TOL,
                        size: tuple[int, int] | None = None, occluders: np.ndarray | None = None) -> np.ndarray:
     """Splat 3-D points into a camera's image with a z-buffer.
 
@@ -128,6 +135,60 @@ def _splat_points(points: np.ndarray, camera: PinholeCamera, K: np.ndarray | Non
     return out
 
 
+_WARPS: BoundedCache[tuple] = BoundedCache(8)
+
+
+def _key(*arrays) -> bytes:
+    """A cache key made of numbers: the exact bytes of each array (or None)."""
+    h = hashlib.sha1()
+    for a in arrays:
+        h.update(b"-" if a is None else np.ascontiguousarray(a, np.float64).tobytes() + b"|")
+    return h.digest()
+
+
+def _ir_rays_in_target(rig: Rig, R: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Each undistorted IR pixel's ray (z = 1 in the IR frame) turned into the target frame (the RGB
+    camera's, or the rectified one rotated by ``R``), and the IR centre there: a point at IR depth z
+    lies at ``z * ray + centre``. Made once per rig and target (a cache of device constants)."""
+    T = rig.T_rgb_from_ir
+    Rt = T[:3, :3] if R is None else R @ T[:3, :3]
+    t = T[:3, 3] if R is None else R @ T[:3, 3]
+
+    def make():
+        ir_cam = PinholeCamera(rig.ir.width, rig.ir.height, rig.ir.fx, rig.ir.fy, rig.ir.cx, rig.ir.cy)
+        return np.ascontiguousarray(ir_cam.pixel_rays() @ Rt.T), np.ascontiguousarray(t, np.float64)
+
+    return _WARPS.get(("ir rays", _key(T, R, rig.ir.K, np.array(rig.ir.size))), make)
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _splat_rays(z_ir, rays, centre, fx, fy, cx, cy, h, w):
+    """Z-buffer of the points ``z * ray + centre`` of an IR depth map in a pinhole target (no
+    distortion): each lands on its nearest pixel, the nearest point wins; NaN = none."""
+    out = np.full((h, w), np.inf, np.float32)
+    hi, wi = z_ir.shape
+    for yi in range(hi):
+        for xi in range(wi):
+            z = z_ir[yi, xi]
+            if not (z > 0) or not np.isfinite(z):
+                continue
+            X = z * rays[yi, xi, 0] + centre[0]
+            Y = z * rays[yi, xi, 1] + centre[1]
+            Z = z * rays[yi, xi, 2] + centre[2]
+            if not Z > 1e-6:
+                continue
+            x = int(np.floor(fx * X / Z + cx + 0.5))
+            y = int(np.floor(fy * Y / Z + cy + 0.5))
+            zf = np.float32(Z)
+            if 0 <= x < w and 0 <= y < h and zf > 0 and zf < out[y, x]:
+                out[y, x] = zf
+    for y in range(h):
+        for x in range(w):
+            if out[y, x] == np.inf:
+                out[y, x] = np.nan
+    return out
+
+
 def ir_depth_to_rgb(depth_ir_m: np.ndarray, rig: Rig, K_rect: np.ndarray | None = None,
                     R_rect_from_rgb: np.ndarray | None = None, size: tuple[int, int] | None = None,
                     hole_len_px: int | None = None) -> np.ndarray:
@@ -149,19 +210,27 @@ def ir_depth_to_rgb(depth_ir_m: np.ndarray, rig: Rig, K_rect: np.ndarray | None 
     Returns:
         (H, W) float32 z-depth, metres, RGB frame (or rectified left frame), NaN = none.
     """
-    ir_cam = PinholeCamera(rig.ir.width, rig.ir.height, rig.ir.fx, rig.ir.fy, rig.ir.cx, rig.ir.cy)
-    rays = ir_cam.pixel_rays().reshape(-1, 3)
-    z = depth_ir_m.reshape(-1)
-    ok = np.isfinite(z) & (z > 0)
-    pts_rgb = transform_points(rig.T_rgb_from_ir, rays[ok] * z[ok, None])
     max_len = rig.ir.width // 16 if hole_len_px is None else hole_len_px
-    occ_pts = None
-    if max_len > 0:
-        zo = _hole_occluders(np.where(np.isfinite(depth_ir_m) & (depth_ir_m > 0), depth_ir_m, np.nan).astype(np.float32),
-                             max_len).reshape(-1)
-        okh = np.isfinite(zo)
-        occ_pts = transform_points(rig.T_rgb_from_ir, rays[okh] * zo[okh, None])
-    return forward_warp_depth(pts_rgb, rig.rgb, K=K_rect, R=R_rect_from_rgb, size=size, occluders=occ_pts)
+    depth = np.where(np.isfinite(depth_ir_m) & (depth_ir_m > 0), depth_ir_m, np.nan).astype(np.float32)
+    occluders = _hole_occluders(depth, max_len) if max_len > 0 else None
+    if K_rect is None and rig.rgb.has_distortion:  # OpenCV's lens model projects into the distorted image
+        rays, centre = _ir_rays_in_target(rig, None)
+
+        def points(z):
+            ok = np.isfinite(z)
+            return rays[ok] * z[ok, None].astype(np.float64) + centre
+
+        return forward_warp_depth(points(depth), rig.rgb,
+                                  occluders=None if occluders is None else points(occluders))
+    rays, centre = _ir_rays_in_target(rig, R_rect_from_rgb if K_rect is not None else None)
+    K = rig.rgb.K if K_rect is None else K_rect
+    w, h = rig.rgb.size if size is None else size
+    args = (rays, centre, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), h, w)
+    out = _fill_cracks(_splat_rays(depth, *args), np.float32(CRACK_TOL))
+    if occluders is not None:
+        occ = _splat_rays(occluders, *args)
+        out[occ * (1 + 2 * CRACK_TOL) < out] = np.nan
+    return out
 
 
 def sample_ir_at_rgb(values_ir: np.ndarray, depth_rgb_m: np.ndarray, rig: Rig) -> np.ndarray:
@@ -177,25 +246,41 @@ def sample_ir_at_rgb(values_ir: np.ndarray, depth_rgb_m: np.ndarray, rig: Rig) -
         (H, W) float32 in the RGB frame, the nearest IR pixel's value; NaN where there is no depth
         or the point falls outside the IR image.
     """
-    h, w = depth_rgb_m.shape
-    out = np.full((h, w), np.nan, np.float32)
-    z = depth_rgb_m.reshape(-1)
-    ok = np.isfinite(z) & (z > 0)
-    if not ok.any():
-        return out
-    if rig.rgb.has_distortion:
-        u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
-        und = cv2.undistortPoints(np.stack([u.ravel(), v.ravel()], -1)[ok, None], rig.rgb.K, rig.rgb.D).reshape(-1, 2)
-        rays = np.column_stack([und, np.ones(len(und))])
-    else:
-        rays = rig.rgb.pixel_rays().reshape(-1, 3)[ok]
-    pts = transform_points(rig.T_ir_from_rgb, rays * z[ok, None])
+    T = rig.T_ir_from_rgb
+
+    def make():
+        if rig.rgb.has_distortion:
+            h, w = rig.rgb.height, rig.rgb.width
+            u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+            und = cv2.undistortPoints(np.stack([u.ravel(), v.ravel()], -1)[:, None], rig.rgb.K, rig.rgb.D)
+            rays = np.concatenate([und.reshape(h, w, 2), np.ones((h, w, 1))], -1)
+        else:
+            rays = rig.rgb.pixel_rays()
+        return np.ascontiguousarray(rays @ T[:3, :3].T), np.ascontiguousarray(T[:3, 3], np.float64)
+
+    rays, centre = _WARPS.get(("rgb rays", _key(T, rig.rgb.K, rig.rgb.D, np.array(rig.rgb.size))), make)
     ir = rig.ir
-    with np.errstate(divide="ignore", invalid="ignore"):
-        iu = np.rint(ir.fx * pts[:, 0] / pts[:, 2] + ir.cx)
-        iv = np.rint(ir.fy * pts[:, 1] / pts[:, 2] + ir.cy)
-    inside = (pts[:, 2] > 0) & (iu >= 0) & (iu < ir.width) & (iv >= 0) & (iv < ir.height)
-    vals = np.full(len(pts), np.nan, np.float32)
-    vals[inside] = values_ir[iv[inside].astype(int), iu[inside].astype(int)]
-    out.reshape(-1)[np.flatnonzero(ok)] = vals
+    return _look_up(np.ascontiguousarray(values_ir, np.float32), np.ascontiguousarray(depth_rgb_m, np.float32), rays,
+                    centre, float(ir.fx), float(ir.fy), float(ir.cx), float(ir.cy))
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _look_up(values, z_rgb, rays, centre, fx, fy, cx, cy):
+    """values at the nearest IR pixel of each RGB pixel's point ``z * ray + centre`` (IR frame)."""
+    h, w = z_rgb.shape
+    hi, wi = values.shape
+    out = np.full((h, w), np.nan, np.float32)
+    for y in range(h):
+        for x in range(w):
+            z = z_rgb[y, x]
+            if not (z > 0) or not np.isfinite(z):
+                continue
+            X = z * rays[y, x, 0] + centre[0]
+            Y = z * rays[y, x, 1] + centre[1]
+            Z = z * rays[y, x, 2] + centre[2]
+            if not Z > 0:
+                continue
+            iu, iv = np.rint(fx * X / Z + cx), np.rint(fy * Y / Z + cy)
+            if 0 <= iu < wi and 0 <= iv < hi:
+                out[y, x] = values[int(iv), int(iu)]
     return out
