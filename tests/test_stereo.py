@@ -305,11 +305,14 @@ def test_band_costs_are_the_full_cost_volume_at_each_pixels_band():
     want_volume = np.floor(block * (COST_SCALE / (25 * 48)) + 0.5)
     lo = np.repeat(rng.integers(0, nd - BAND, (h, w // 5)), 5, axis=1).astype(np.int32)  # runs of equal bands
     lo[:, 7] += 1
-    got = np.empty((h, w, BAND), np.int16)
-    _band_costs(cl, cr, np.full((h, w), np.nan, np.float32), lo, nd, np.int16(24), 2,
-                np.int32(round(COST_SCALE / (25 * 48) * 65536)), np.float32(5), np.float32(1), got)
+    lo[4:8] = lo[3]  # bands that stay down the rows: a column's block sum slides down from the row above
+    lo[6, 20:30] += 2
     want = np.take_along_axis(want_volume, lo[..., None] + np.arange(BAND), axis=-1)
-    np.testing.assert_array_equal(got, want)
+    for chunks in (1, 3):  # bands of rows matched apart, each starting afresh
+        got = np.empty((h, w, BAND), np.int16)
+        _band_costs(cl, cr, np.full((h, w), np.nan, np.float32), lo, nd, np.int16(24), 2,
+                    np.int32(round(COST_SCALE / (25 * 48) * 65536)), np.float32(5), np.float32(1), got, chunks)
+        np.testing.assert_array_equal(got, want)
 
 
 def test_the_classical_fusion_guides_sgm_by_all_of_the_structured_light():

@@ -55,25 +55,43 @@ BAND = LANES
 
 
 @nb.njit(inline="always", boundscheck=False)
-def _band_column(cl, cr, y, xx, l0, br, half, s, negate):
-    """s[k] ±= the census Hamming counts of left pixel column xx, rows y - br .. y + br (replicated
-    borders), at disparity l0 + k (``negate``: subtracted). A disparity without a right pixel
-    (l0 + k > xx) counts ``half``."""
-    h, w = cl.shape
+def _band_rows(cl, cr, ys, xx, l0, half, col, negate):
+    """col[k] ±= the census Hamming count of left pixel (ys, xx) at disparity l0 + k, for each row
+    ys of ``ys`` (``negate``: subtracted). A disparity without a right pixel (l0 + k > xx) counts
+    ``half``."""
+    w = cl.shape[1]
     if xx - l0 >= BAND - 1:  # the whole band has right pixels: one vector per row
-        for j in range(-br, br + 1):
-            yy = min(max(y + j, 0), h - 1)
-            hamming_add(cl[yy, xx], cr, yy * w + xx - l0 - (BAND - 1), s, 0, negate)
+        for yy in ys:
+            hamming_add(cl[yy, xx], cr, yy * w + xx - l0 - (BAND - 1), col, 0, negate)
         return
     sign = -1 if negate else 1
     top = max(xx - l0 + 1, 0)  # d = l0 + k <= xx has a right pixel
-    for j in range(-br, br + 1):
-        yy = min(max(y + j, 0), h - 1)
+    for yy in ys:
         a = cl[yy, xx]
         for k in range(top):
-            s[k] += sign * np.int32(popcount(a ^ cr[yy, xx - l0 - k]))
-    for k in range(top, BAND):
-        s[k] += sign * (2 * br + 1) * half
+            col[k] += sign * np.int32(popcount(a ^ cr[yy, xx - l0 - k]))
+        for k in range(top, BAND):
+            col[k] += sign * half
+
+
+@nb.njit(inline="always", boundscheck=False)
+def _band_column(cl, cr, y, xx, l0, br, half, cols, col_l0, col_y):
+    """cols[xx] = the census Hamming counts of left pixel column xx summed over rows y - br .. y + br
+    (replicated borders), at disparities l0 + k: kept from the pixel before that needed it at the
+    same band, slid down one row from row y - 1 (one row in, one out), or summed afresh."""
+    h = cl.shape[0]
+    col = cols[xx]
+    if col_l0[xx] == l0 and col_y[xx] == y:
+        return col
+    if col_l0[xx] == l0 and col_y[xx] == y - 1:
+        _band_rows(cl, cr, (min(y + br, h - 1),), xx, l0, half, col, False)
+        _band_rows(cl, cr, (max(y - br - 1, 0),), xx, l0, half, col, True)
+    else:
+        col[:] = 0
+        for j in range(-br, br + 1):
+            _band_rows(cl, cr, (min(max(y + j, 0), h - 1),), xx, l0, half, col, False)
+    col_l0[xx], col_y[xx] = l0, y
+    return col
 
 
 @nb.njit(inline="always", boundscheck=False)
@@ -97,28 +115,37 @@ def _gsm_band(out, l0, g, nd, lam, sigma):
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def _band_costs(cl, cr, hints, lo, nd, half, br, mult, lam, sigma, cost):
+def _band_costs(cl, cr, hints, lo, nd, half, br, mult, lam, sigma, cost, chunks):
     """(H, W, K) int16 block-averaged census costs of each pixel's band, GSM-modulated at hints:
-    band index k holds disparity lo[y, x] + k, the value of :func:`_cost_px` at that disparity.
-    Along a run of pixels with the same band the block sum slides: one column in, one out."""
+    band index k holds disparity lo[y, x] + k, the value of the whole-range volume
+    (:func:`_full_costs`) at that disparity. The image is cut into ``chunks`` bands of rows,
+    matched in parallel. Along a run of pixels with the same band the block sum slides along the
+    row (one column in, one out); a column's sum over the block's rows slides down from the row
+    above where its pixel's band is the same there (:func:`_band_column`)."""
     h, w, nk = cost.shape
-    for y in nb.prange(h):
+    step = (h + chunks - 1) // chunks
+    for c in nb.prange(chunks):
+        y0, y1 = c * step, min(h, (c + 1) * step)
+        cols = np.empty((w, BAND), np.int32)
+        col_l0 = np.full(w, -1, np.int64)
+        col_y = np.full(w, -2, np.int64)
         s = np.zeros(BAND, np.int32)
-        for x in range(w):
-            l0 = lo[y, x]
-            if x > 0 and l0 == lo[y, x - 1]:
-                _band_column(cl, cr, y, min(x + br, w - 1), l0, br, half, s, False)
-                _band_column(cl, cr, y, max(x - br - 1, 0), l0, br, half, s, True)
-            else:
-                s[:] = 0
-                for i in range(-br, br + 1):
-                    _band_column(cl, cr, y, min(max(x + i, 0), w - 1), l0, br, half, s, False)
-            out = cost[y, x]
-            for k in range(nk):
-                out[k] = np.int16((s[k] * mult + 32768) >> 16)
-            g = hints[y, x]
-            if np.isfinite(g):
-                _gsm_band(out, l0, g, nd, lam, sigma)
+        for y in range(y0, y1):
+            for x in range(w):
+                l0 = lo[y, x]
+                if x > 0 and l0 == lo[y, x - 1]:
+                    s += _band_column(cl, cr, y, min(x + br, w - 1), l0, br, half, cols, col_l0, col_y)
+                    s -= _band_column(cl, cr, y, max(x - br - 1, 0), l0, br, half, cols, col_l0, col_y)
+                else:
+                    s[:] = 0
+                    for i in range(-br, br + 1):
+                        s += _band_column(cl, cr, y, min(max(x + i, 0), w - 1), l0, br, half, cols, col_l0, col_y)
+                out = cost[y, x]
+                for k in range(nk):
+                    out[k] = np.int16((s[k] * mult + 32768) >> 16)
+                g = hints[y, x]
+                if np.isfinite(g):
+                    _gsm_band(out, l0, g, nd, lam, sigma)
 
 
 @nb.njit(inline="always", boundscheck=False)

@@ -3,8 +3,6 @@ pixel's band at full size)."""
 
 from __future__ import annotations
 
-import warnings
-
 import cv2
 import numba as nb
 import numpy as np
@@ -19,12 +17,21 @@ from monobino.stereo.sgm.selection import _select
 def _pool_hints(hints: np.ndarray) -> np.ndarray:
     """(H, W) hints → (H // 2, W // 2) at half size: the nearest surface (largest disparity) of each
     2×2 block, halved; a block whose hints spread over more than one coarse pixel has none."""
-    h, w = hints.shape[0] // 2 * 2, hints.shape[1] // 2 * 2
-    blocks = hints[:h, :w].reshape(h // 2, 2, w // 2, 2).transpose(0, 2, 1, 3).reshape(h // 2, w // 2, 4)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN blocks
-        hi, lo = np.nanmax(blocks, -1), np.nanmin(blocks, -1)
-    return np.where(hi - lo <= 2.0, hi / 2, np.nan).astype(np.float32)
+    out = np.empty((hints.shape[0] // 2, hints.shape[1] // 2), np.float32)
+    _pool_blocks(np.ascontiguousarray(hints, dtype=np.float32), out)
+    return out
+
+
+@nb.njit(parallel=True, cache=True)
+def _pool_blocks(hints, out):
+    h, w = out.shape
+    for y in nb.prange(h):
+        for x in range(w):
+            hi, lo = -np.inf, np.inf
+            for v in (hints[2 * y, 2 * x], hints[2 * y, 2 * x + 1], hints[2 * y + 1, 2 * x], hints[2 * y + 1, 2 * x + 1]):
+                if not np.isnan(v):
+                    hi, lo = max(hi, v), min(lo, v)
+            out[y, x] = np.float32(hi / 2) if hi >= lo and hi - lo <= 2.0 else np.nan
 
 
 def _bands(coarse: np.ndarray, shape: tuple[int, int], nk: int, nd: int, margin: int) -> np.ndarray:
@@ -125,7 +132,7 @@ def _match(left, right, nd, hints, config, lo):
     border = np.int32(r + br if config.drop_border else 0)
     if lo is not None:
         cost = np.empty((left.shape[0], left.shape[1], BAND), np.int16)
-        _band_costs(cl, cr, hints, lo, nd, half, br, mult, lam, sigma, cost)
+        _band_costs(cl, cr, hints, lo, nd, half, br, mult, lam, sigma, cost, 4 * nb.get_num_threads())
         return _select(_band_sweeps(cost, lo, left, p1, p2, edge), lo, nd, uniqueness, lr, border)
     cost = _full_costs(cl, cr, hints, nd, half, br, mult, lam, sigma, 4 * nb.get_num_threads())
     return _select(_full_sweeps(cost, left, p1, p2, edge), np.zeros(left.shape, np.int32), nd, uniqueness, lr, border)
