@@ -94,16 +94,26 @@ def _band_column(cl, cr, y, xx, l0, br, half, cols, col_l0, col_y):
     return col
 
 
+@nb.njit(inline="always")
+def _gsm_reach(lam, sigma):
+    """How far from a hint GSM can move a cost, disparity pixels: beyond, lam exp(-t^2 / 2 sigma^2)
+    times the largest score S is at most 0.45, so that the rounded C' is S exactly (what the
+    formula gives there too, computed or not). At most 7 sigma."""
+    if lam * COST_SCALE <= 0.45:
+        return 0.0
+    return min(7.0 * sigma, sigma * np.sqrt(2.0 * np.log(lam * COST_SCALE / 0.45)))
+
+
 @nb.njit(inline="always", boundscheck=False)
-def _gsm_band(out, l0, g, nd, lam, sigma):
+def _gsm_band(out, l0, g, nd, lam, sigma, reach):
     """GSM at a pixel with hint g, on its costs ``out[k]`` of disparities l0 + k: the score S - C
-    becomes C' = S - lam exp(-(d - g)^2 / 2 sigma^2) (S - C), rounded. Beyond 7 sigma the Gaussian
-    times the largest score is below half a unit: C' = S exactly, and a hint beyond the search range
-    ``nd`` (a near surface, a scaled training crop) leaves every cost at S. (Three plain loops, not
-    one with a branch per disparity: 3.6x faster.)"""
+    becomes C' = S - lam exp(-(d - g)^2 / 2 sigma^2) (S - C), rounded; computed within ``reach``
+    of g (:func:`_gsm_reach`), C' = S beyond. A hint beyond the search range ``nd`` (a near
+    surface, a scaled training crop) leaves every cost at S. (Three plain loops, not one with a
+    branch per disparity: 3.6x faster.)"""
     n = out.shape[0]
-    k0 = min(max(max(0, int(np.ceil(g - 7 * sigma))) - l0, 0), n)
-    k1 = min(max(min(nd, int(np.floor(g + 7 * sigma)) + 1) - l0, k0), n)
+    k0 = min(max(max(0, int(np.ceil(g - reach))) - l0, 0), n)
+    k1 = min(max(min(nd, int(np.floor(g + reach)) + 1) - l0, k0), n)
     for k in range(k0):
         out[k] = COST_SCALE
     for k in range(k0, k1):
@@ -124,6 +134,7 @@ def _band_costs(cl, cr, hints, lo, nd, half, br, mult, lam, sigma, cost, chunks)
     above where its pixel's band is the same there (:func:`_band_column`)."""
     h, w, nk = cost.shape
     step = (h + chunks - 1) // chunks
+    reach = _gsm_reach(lam, sigma)
     for c in nb.prange(chunks):
         y0, y1 = c * step, min(h, (c + 1) * step)
         cols = np.empty((w, BAND), np.int32)
@@ -145,7 +156,7 @@ def _band_costs(cl, cr, hints, lo, nd, half, br, mult, lam, sigma, cost, chunks)
                     out[k] = np.int16((s[k] * mult + 32768) >> 16)
                 g = hints[y, x]
                 if np.isfinite(g):
-                    _gsm_band(out, l0, g, nd, lam, sigma)
+                    _gsm_band(out, l0, g, nd, lam, sigma, reach)
 
 
 @nb.njit(inline="always", boundscheck=False)
@@ -176,6 +187,7 @@ def _full_costs(cl, cr, hints, nd, half, br, mult, lam, sigma, chunks):
     h, w = cl.shape
     cost = np.empty((h, w, nd), np.int16)
     step = (h + chunks - 1) // chunks
+    reach = _gsm_reach(lam, sigma)
     ring_rows = 2 * br + 2
     for c in nb.prange(chunks):
         y0, y1 = c * step, min(h, (c + 1) * step)
@@ -212,5 +224,5 @@ def _full_costs(cl, cr, hints, nd, half, br, mult, lam, sigma, chunks):
                     out[d] = np.int16((s[d] * mult + 32768) >> 16)
                 g = hints[y, x]
                 if np.isfinite(g):
-                    _gsm_band(out, 0, g, nd, lam, sigma)
+                    _gsm_band(out, 0, g, nd, lam, sigma, reach)
     return cost
