@@ -8,7 +8,7 @@ import cv2
 import numba as nb
 import numpy as np
 
-from monobino.stereo.sgm.simd import LANES, hamming_add, hamming_store, popcount
+from monobino.stereo.sgm.simd import LANES, WIDE, hamming_add, hamming_store, popcount
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
@@ -179,13 +179,15 @@ def _raw_row(cl, cr, y, nd, half, out):
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
 def _full_costs(cl, cr, hints, nd, half, br, mult, lam, sigma, chunks):
-    """(H, W, nd) int16 cost volume of the whole range: the census costs summed over the block
+    """(H, W, D') int16 cost volume of the whole range, padded with :data:`_OUT_OF_BAND` to D', a
+    multiple of :data:`monobino.stereo.sgm.simd.WIDE` (:func:`monobino.stereo.sgm.paths._full_paths`): the census costs summed over the block
     (replicated borders), in COST_SCALE units (``round(block sum * mult / 2^16)``), GSM-modulated
     where a pixel has a hint. The image is cut into ``chunks`` bands of rows, matched in parallel;
     within a band each row's Hamming counts are computed once (a ring of the block's rows), the
     block's column sums slide down the rows and its box slides along each row."""
     h, w = cl.shape
-    cost = np.empty((h, w, nd), np.int16)
+    cost = np.empty((h, w, (nd + WIDE - 1) // WIDE * WIDE), np.int16)
+    cost[:, :, nd:] = _OUT_OF_BAND
     step = (h + chunks - 1) // chunks
     reach = _gsm_reach(lam, sigma)
     ring_rows = 2 * br + 2
@@ -219,7 +221,7 @@ def _full_costs(cl, cr, hints, nd, half, br, mult, lam, sigma, chunks):
                     xin, xout = min(x + br, w - 1), max(x - br - 1, 0)
                     for d in range(nd):
                         s[d] += vsum[xin, d] - vsum[xout, d]
-                out = cost[y, x]
+                out = cost[y, x, :nd]
                 for d in range(nd):
                     out[d] = np.int16((s[d] * mult + 32768) >> 16)
                 g = hints[y, x]

@@ -9,7 +9,7 @@ import numba as nb
 import numpy as np
 
 from monobino.stereo.sgm.costs import _OUT_OF_BAND
-from monobino.stereo.sgm.simd import LANES, band_start, band_step
+from monobino.stereo.sgm.simd import LANES, WIDE, band_min, band_start, band_step, wide_min, wide_start, wide_step
 
 
 @nb.njit(inline="always")
@@ -47,7 +47,7 @@ def _band_paths(cost, lo, p2maps, dy, p1, acc):
     A path step compares the disparities that the two neighbours' bands share; one outside the
     previous pixel's band is reachable only by the large step. Path vectors are padded (3K + 4): the
     band at K + 2 .. 2K + 1, :data:`_OUT_OF_BAND` around it (written once), so that any shift of the
-    bands is read as one vector, without branches (:func:`monobino.stereo.sgm.simd.band_step`)."""
+    bands is read as one vector, without branches (:mod:`monobino.stereo.sgm.simd`)."""
     h, w, nk = cost.shape
     first = 0 if dy == 1 else 4  # _DIRECTIONS[first]: along the row; the next three: from the previous row
     pad = 3 * nk + 4
@@ -69,8 +69,9 @@ def _band_paths(cost, lo, p2maps, dy, p1, acc):
                 if 0 <= ys < h and 0 <= xs < w:
                     src = ((p * 2 + prev_par) * w + xs) * pad
                     o = nk + 2 + min(max(lo[y, x] - lo[ys, xs], -nk - 1), nk + 1)  # buf[src + o + k]: lo[y, x] + k
-                    band_step(buf, src + nk + 2, src + o, dst, cost, at, acc, at, p == 0, p1,
-                              p2maps[first + p, y, x])
+                    m = band_min(buf, src + nk + 2, _OUT_OF_BAND)
+                    band_step(buf, src + o, dst, cost, at, acc, at, p == 0, m, p1,
+                              np.int16(m + p2maps[first + p, y, x]))
                 else:
                     band_start(cost, at, buf, dst, acc, at, p == 0)
 
@@ -89,51 +90,45 @@ def _band_sweeps(cost, lo, grey, p1, p2, edge_scale):
     return down
 
 
-@nb.njit(inline="always", boundscheck=False)
-def _full_step(c, prev, out, p1, p2):
-    """One SGM path step: out = c + min(prev, prev±1 + p1, min(prev) + p2) - min(prev), on path
-    vectors padded with :data:`_OUT_OF_BAND` at both ends (disparity d at index d + 1), so that the
-    loop has no special first and last disparity (and vectorises)."""
-    nd = c.shape[0]
-    m = prev[1]
-    for d in range(2, nd + 1):
-        m = min(m, prev[d])
-    far = np.int16(m + p2)
-    for d in range(nd):
-        out[d + 1] = np.int16(c[d] + min(min(prev[d + 1], np.int16(min(prev[d], prev[d + 2]) + p1)), far) - m)
-
-
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def _full_paths(cost, p2maps, dy, p1, acc, add):
     """The whole range's four paths that run down (``dy`` = 1: from above and from the left) or up
-    (-1: from below and from the right), in one pass over the rows: acc = their sum (``add``: acc +=)."""
-    h, w, nd = cost.shape
+    (-1: from below and from the right), in one pass over the rows: acc = their sum (``add``: acc +=).
+
+    ``cost`` (H, W, D') holds the range padded to D', a multiple of :data:`WIDE`, with
+    :data:`_OUT_OF_BAND`: padded lanes stay at least that large along every path, so they are
+    never a path's minimum nor a real lane's better neighbour, and each step is D' / WIDE whole
+    vectors (:mod:`monobino.stereo.sgm.simd`). Path vectors are padded by one more lane at each end."""
+    h, w, ndp = cost.shape
     first = 0 if dy == 1 else 4  # _DIRECTIONS[first]: along the row; the next three: from the previous row
-    rows = np.full((3, 2, w, nd + 2), _OUT_OF_BAND, np.int16)  # the three from the previous row, by row parity
-    along = np.full((2, nd + 2), _OUT_OF_BAND, np.int16)  # along the row, by column parity
+    pad = ndp + 2
+    # One padded vector per path and pixel: along the row by the column's parity, the three from
+    # the previous row by the row's parity.
+    buf = np.full((4, 2, w, pad), _OUT_OF_BAND, np.int16)
     for i in range(h):
         y = i if dy == 1 else h - 1 - i
         s = y & 1
         for t in range(w):
             x = t if dy == 1 else w - 1 - t
-            c = cost[y, x]
-            a = along[t & 1]
-            if t == 0:
-                a[1:nd + 1] = c
-            else:
-                _full_step(c, along[1 - (t & 1)], a, p1, p2maps[first, y, x])
-            out = acc[y, x]
-            for d in range(nd):
-                out[d] = (out[d] if add else np.int16(0)) + a[d + 1]
-            for p in range(3):
-                v = rows[p, s, x]
-                xs = x - _DIRECTIONS[first + 1 + p, 1]
-                if i == 0 or xs < 0 or xs >= w:
-                    v[1:nd + 1] = c
+            at = (y * w + x) * ndp
+            for p in range(4):
+                if p == 0:
+                    ys, xs, par, prev_par = y, x - dy, x & 1, (x - dy) & 1
                 else:
-                    _full_step(c, rows[p, 1 - s, xs], v, p1, p2maps[first + 1 + p, y, x])
-                for d in range(nd):
-                    out[d] += v[d + 1]
+                    ys, xs, par, prev_par = y - dy, x - _DIRECTIONS[first + p, 1], s, 1 - s
+                dst = ((p * 2 + par) * w + x) * pad + 1
+                first_path = add is False and p == 0
+                if 0 <= ys < h and 0 <= xs < w:
+                    src = ((p * 2 + prev_par) * w + xs) * pad + 1
+                    m = _OUT_OF_BAND
+                    for j in range(0, ndp, WIDE):
+                        m = wide_min(buf, src + j, m)
+                    far = np.int16(m + p2maps[first + p, y, x])
+                    for j in range(0, ndp, WIDE):
+                        wide_step(buf, src + j, dst + j, cost, at + j, acc, at + j, first_path, m, p1, far)
+                else:
+                    for j in range(0, ndp, WIDE):
+                        wide_start(cost, at + j, buf, dst + j, acc, at + j, first_path)
 
 
 _SWEEPS_IN_PARALLEL_BYTES = 64 << 20
@@ -143,8 +138,9 @@ other into one volume."""
 
 
 def _full_sweeps(cost, grey, p1, p2, edge_scale):
-    """(H, W, D) int16 sum of the 8 paths over the whole range: the four that run down and the four
-    that run up, in two threads (:data:`_SWEEPS_IN_PARALLEL_BYTES`)."""
+    """(H, W, D') int16 sum of the 8 paths over the whole range, padded to D' as ``cost``
+    (:func:`_full_paths`; the padded lanes hold no sum): the four that run down and the four that
+    run up, in two threads (:data:`_SWEEPS_IN_PARALLEL_BYTES`)."""
     p2maps = _p2_maps(grey, p1, p2, edge_scale)
     acc = np.empty_like(cost)
     if cost.nbytes > _SWEEPS_IN_PARALLEL_BYTES:

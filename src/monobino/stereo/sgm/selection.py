@@ -20,7 +20,8 @@ def _select(acc, lo, nd, uniqueness, lr_max_diff, border):
     (the smallest cost, then the smallest k), not with branches. A winner at the edge of its band,
     where the band does not end the search range, is no minimum of the band: rejected.
     """
-    h, w, nk = acc.shape
+    h, w = acc.shape[:2]
+    nk = min(acc.shape[2], nd)  # a whole-range volume may be padded beyond nd
     disp = np.full((h, w), np.nan, np.float32)
     margin = np.zeros((h, w), np.float32)
     big = np.int32(0x7FFFFFFF)

@@ -1,11 +1,13 @@
-"""Explicit SIMD for guided SGM's narrow-band kernels, as numba intrinsics that emit LLVM vector code.
+"""Explicit SIMD for guided SGM's kernels, as numba intrinsics that emit LLVM vector code.
 
-A band of 8 int16 disparities is one 128-bit vector, which every x86-64 (SSE2) and every ARM64
-(NEON) has. Numba's own loops over such a short band stay scalar: the compiler cannot prove that
-the path buffer it reads and the one it writes do not overlap, and a loop of 8 is too short for it
-to check at run time. These intrinsics load, combine and store whole vectors instead; LLVM picks the
-instructions for the CPU the code is compiled on. Integer arithmetic wraps exactly as numpy's int16
-does, so the results are those of the scalar loops they replace.
+Numba's own loops over a pixel's disparities vectorise badly here: over a band of 8 the compiler
+cannot prove that the path buffer it reads and the one it writes do not overlap (and a loop of 8
+is too short to check that at run time), and over a whole range of fewer than 64 disparities its
+vector loop never runs (measured: 56 disparities cost as much as 128). These intrinsics load,
+combine and store whole vectors of 8 (128-bit) or 16 (256-bit) int16 lanes instead, which every
+x86-64 (SSE2, two halves where there is no AVX2) and every ARM64 (NEON) has; LLVM picks the
+instructions for the CPU the code is compiled on. Integer arithmetic wraps exactly as numpy's
+int16 does, so the results are those of the scalar loops they replace.
 """
 
 from __future__ import annotations
@@ -16,16 +18,22 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 LANES = 8
-"""int16 lanes of one vector: the band (:data:`monobino.stereo.sgm.costs.BAND`)."""
+"""int16 lanes of one band (:data:`monobino.stereo.sgm.costs.BAND`): one 128-bit vector."""
+WIDE = 16
+"""int16 lanes of one chunk of a whole-range path vector (a multiple of this long): 256 bits."""
 
 _I16 = ir.IntType(16)
-_VEC = ir.VectorType(_I16, LANES)
+_I32 = ir.IntType(32)
 
 
-def _pointer(context, builder, aryty, ary, offset):
-    """Address of element ``offset`` (flat, in elements) of a C-contiguous array, as a vector pointer."""
+def _vec(n: int) -> ir.VectorType:
+    return ir.VectorType(_I16, n)
+
+
+def _pointer(context, builder, aryty, ary, offset, vty):
+    """Address of element ``offset`` (flat, in elements) of a C-contiguous array, as a ``vty`` pointer."""
     data = context.make_array(aryty)(context, builder, value=ary).data
-    return builder.bitcast(builder.gep(data, [offset]), _VEC.as_pointer())
+    return builder.bitcast(builder.gep(data, [offset]), vty.as_pointer())
 
 
 def _load(builder, ptr):
@@ -38,75 +46,97 @@ def _smin(builder, a, b):
 
 def _hmin(builder, v):
     """The smallest lane of ``v``, by halving shuffles."""
-    n = LANES
+    n = total = v.type.count
     while n > 1:
         n //= 2
-        hi = builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(ir.IntType(32), LANES),
-                                                      [(i + n) % LANES for i in range(LANES)]))
-        v = _smin(builder, v, hi)
-    return builder.extract_element(v, ir.Constant(ir.IntType(32), 0))
+        v = _smin(builder, v, builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(_I32, total),
+                                                                        [(i + n) % total for i in range(total)])))
+    return builder.extract_element(v, ir.Constant(_I32, 0))
 
 
-def _splat(builder, x):
-    v = builder.insert_element(ir.Constant(_VEC, None), x, ir.Constant(ir.IntType(32), 0))
-    return builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(ir.IntType(32), LANES), [0] * LANES))
+def _splat(builder, x, n):
+    v = builder.insert_element(ir.Constant(_vec(n), None), x, ir.Constant(_I32, 0))
+    return builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(_I32, n), [0] * n))
 
 
-@intrinsic
-def band_step(typingctx, buf, band_at, shifted_at, dst_at, cost, cost_at, tot, tot_at, first, p1, p2):
-    """One path step between bands, on whole vectors (:func:`monobino.stereo.sgm.paths._band_paths`).
-
-    ``buf[band_at : band_at + LANES]`` is the previous pixel's band and ``buf[shifted_at - 1 ..
-    shifted_at + LANES]`` the previous pixel's padded path vector at this pixel's disparities - 1 ..
-    + LANES; the step with this pixel's costs ``cost[cost_at : cost_at + LANES]`` goes to
-    ``buf[dst_at : dst_at + LANES]`` and is added to ``tot[tot_at : tot_at + LANES]`` (``first``:
-    written there instead). Offsets are flat element indices of C-contiguous int16 arrays; ``p1`` and
-    ``p2`` are int16 penalties."""
-    if not all(_is_c_array(a, types.int16) for a in (buf, cost, tot)):
-        return None
-    sig = types.void(buf, types.intp, types.intp, types.intp, cost, types.intp, tot, types.intp, types.boolean,
-                     types.int16, types.int16)
-
-    def codegen(context, builder, signature, args):
-        buf_v, band_at, shifted_at, dst_at, cost_v, cost_at, tot_v, tot_at, first_v, p1_v, p2_v = args
-        bty, cty, tty = signature.args[0], signature.args[4], signature.args[6]
-        m = _hmin(builder, _load(builder, _pointer(context, builder, bty, buf_v, band_at)))
-        one = ir.Constant(shifted_at.type, 1)
-        below = _load(builder, _pointer(context, builder, bty, buf_v, builder.sub(shifted_at, one)))
-        same = _load(builder, _pointer(context, builder, bty, buf_v, shifted_at))
-        above = _load(builder, _pointer(context, builder, bty, buf_v, builder.add(shifted_at, one)))
-        near = builder.add(_smin(builder, below, above), _splat(builder, p1_v))
-        far = _splat(builder, builder.add(m, p2_v))
-        c = _load(builder, _pointer(context, builder, cty, cost_v, cost_at))
-        v = builder.sub(builder.add(c, _smin(builder, _smin(builder, same, near), far)), _splat(builder, m))
-        builder.store(v, _pointer(context, builder, bty, buf_v, dst_at), align=2)
-        tot_ptr = _pointer(context, builder, tty, tot_v, tot_at)
-        total = builder.select(first_v, v, builder.add(_load(builder, tot_ptr), v))
-        builder.store(total, tot_ptr, align=2)
-        return context.get_dummy_value()
-
-    return sig, codegen
+def _is_c_array(t, dtype):
+    return isinstance(t, types.Array) and t.dtype == dtype and t.layout == "C"
 
 
-@intrinsic
-def band_start(typingctx, cost, cost_at, buf, dst_at, tot, tot_at, first):
-    """A path's first pixel on whole vectors: its costs ``cost[cost_at ..]`` go to ``buf[dst_at ..]``
-    and are added to ``tot[tot_at ..]`` (``first``: written there)."""
-    if not all(_is_c_array(a, types.int16) for a in (cost, buf, tot)):
-        return None
-    sig = types.void(cost, types.intp, buf, types.intp, tot, types.intp, types.boolean)
+def _add_to(context, builder, tty, tot, tot_at, v, first):
+    """tot[tot_at ..] = v (``first``) or += v."""
+    ptr = _pointer(context, builder, tty, tot, tot_at, v.type)
+    builder.store(builder.select(first, v, builder.add(_load(builder, ptr), v)), ptr, align=2)
 
-    def codegen(context, builder, signature, args):
-        cost_v, cost_at, buf_v, dst_at, tot_v, tot_at, first_v = args
-        cty, bty, tty = signature.args[0], signature.args[2], signature.args[4]
-        c = _load(builder, _pointer(context, builder, cty, cost_v, cost_at))
-        builder.store(c, _pointer(context, builder, bty, buf_v, dst_at), align=2)
-        tot_ptr = _pointer(context, builder, tty, tot_v, tot_at)
-        total = builder.select(first_v, c, builder.add(_load(builder, tot_ptr), c))
-        builder.store(total, tot_ptr, align=2)
-        return context.get_dummy_value()
 
-    return sig, codegen
+def _path_intrinsics(n: int):
+    """The path-step intrinsics on vectors of ``n`` int16 lanes."""
+    vty = _vec(n)
+
+    @intrinsic
+    def vmin(typingctx, buf, at, m):
+        """min(m, buf[at : at + n]): an int16."""
+        if not _is_c_array(buf, types.int16):
+            return None
+
+        def codegen(context, builder, signature, args):
+            buf_v, at_v, m_v = args
+            v = _hmin(builder, _load(builder, _pointer(context, builder, signature.args[0], buf_v, at_v, vty)))
+            return _smin(builder, v, m_v)
+
+        return types.int16(buf, types.intp, types.int16), codegen
+
+    @intrinsic
+    def step(typingctx, buf, prev_at, dst_at, cost, cost_at, tot, tot_at, first, m, p1, far):
+        """One SGM path step on n disparities: with ``prev = buf[prev_at - 1 .. prev_at + n]`` the
+        previous pixel's path vector at these disparities - 1 .. + n and ``c = cost[cost_at ..]``,
+        ``v = c + min(prev, min(prev - 1, prev + 1) + p1, far) - m`` goes to ``buf[dst_at ..]`` and
+        to ``tot[tot_at ..]`` (``first``: written, else added). ``m``: the previous vector's
+        minimum; ``far``: m + the large penalty."""
+        if not all(_is_c_array(a, types.int16) for a in (buf, cost, tot)):
+            return None
+        sig = types.void(buf, types.intp, types.intp, cost, types.intp, tot, types.intp, types.boolean,
+                         types.int16, types.int16, types.int16)
+
+        def codegen(context, builder, signature, args):
+            buf_v, prev_at, dst_at, cost_v, cost_at, tot_v, tot_at, first_v, m_v, p1_v, far_v = args
+            bty, cty, tty = signature.args[0], signature.args[3], signature.args[5]
+            one = ir.Constant(prev_at.type, 1)
+            below, same, above = (_load(builder, _pointer(context, builder, bty, buf_v, at, vty))
+                                  for at in (builder.sub(prev_at, one), prev_at, builder.add(prev_at, one)))
+            near = builder.add(_smin(builder, below, above), _splat(builder, p1_v, n))
+            c = _load(builder, _pointer(context, builder, cty, cost_v, cost_at, vty))
+            best = _smin(builder, _smin(builder, same, near), _splat(builder, far_v, n))
+            v = builder.sub(builder.add(c, best), _splat(builder, m_v, n))
+            builder.store(v, _pointer(context, builder, bty, buf_v, dst_at, vty), align=2)
+            _add_to(context, builder, tty, tot_v, tot_at, v, first_v)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    @intrinsic
+    def start(typingctx, cost, cost_at, buf, dst_at, tot, tot_at, first):
+        """A path's first pixel: its costs ``cost[cost_at ..]`` go to ``buf[dst_at ..]`` and to
+        ``tot[tot_at ..]`` (``first``: written, else added)."""
+        if not all(_is_c_array(a, types.int16) for a in (cost, buf, tot)):
+            return None
+        sig = types.void(cost, types.intp, buf, types.intp, tot, types.intp, types.boolean)
+
+        def codegen(context, builder, signature, args):
+            cost_v, cost_at, buf_v, dst_at, tot_v, tot_at, first_v = args
+            cty, bty, tty = signature.args[0], signature.args[2], signature.args[4]
+            c = _load(builder, _pointer(context, builder, cty, cost_v, cost_at, vty))
+            builder.store(c, _pointer(context, builder, bty, buf_v, dst_at, vty), align=2)
+            _add_to(context, builder, tty, tot_v, tot_at, c, first_v)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    return vmin, step, start
+
+
+band_min, band_step, band_start = _path_intrinsics(LANES)
+wide_min, wide_step, wide_start = _path_intrinsics(WIDE)
 
 
 @intrinsic
@@ -119,10 +149,6 @@ def popcount(typingctx, x):
         return builder.call(fn, args)
 
     return sig, codegen
-
-
-def _is_c_array(t, dtype):
-    return isinstance(t, types.Array) and t.dtype == dtype and t.layout == "C"
 
 
 def _hamming(context, builder, code, crty, cr, cr_at):
@@ -170,8 +196,8 @@ def hamming_store(typingctx, code, cr, cr_at, out, out_at):
 
     def codegen(context, builder, signature, args):
         code_v, cr_v, cr_at, out_v, out_at = args
-        bits = builder.trunc(_hamming(context, builder, code_v, signature.args[1], cr_v, cr_at), _VEC)
-        builder.store(bits, _pointer(context, builder, signature.args[3], out_v, out_at), align=2)
+        bits = builder.trunc(_hamming(context, builder, code_v, signature.args[1], cr_v, cr_at), _vec(LANES))
+        builder.store(bits, _pointer(context, builder, signature.args[3], out_v, out_at, _vec(LANES)), align=2)
         return context.get_dummy_value()
 
     return sig, codegen
