@@ -3,6 +3,7 @@ up), or over each pixel's band at the fine level of coarse-to-fine matching."""
 
 from __future__ import annotations
 
+import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numba as nb
@@ -76,6 +77,22 @@ def _band_paths(cost, lo, p2maps, dy, p1, acc):
                     band_start(cost, at, buf, dst, acc, at, p == 0)
 
 
+_POOL: dict[int, ThreadPoolExecutor] = {}
+"""The two threads that run the downward and the upward paths (numba kernels that release the GIL),
+by process: started once, as starting a thread costs ~1.7 ms on a small VM, 4 per frame; a forked
+process (a data-loading worker) starts its own, as it inherits the pool but not its threads."""
+
+
+def _both_ways(kernel, down_args, up_args):
+    """``kernel(*down_args)`` and ``kernel(*up_args)`` at once, in :data:`_POOL`'s two threads."""
+    pool = _POOL.get(os.getpid())
+    if pool is None:
+        _POOL.clear()
+        pool = _POOL[os.getpid()] = ThreadPoolExecutor(2, thread_name_prefix="sgm-paths")
+    for f in [pool.submit(kernel, *args) for args in (down_args, up_args)]:
+        f.result()
+
+
 def _band_sweeps(cost, lo, grey, p1, p2, edge_scale):
     """(H, W, K) int16 sum of the 8 paths at the fine level: the four that run down in one thread,
     the four that run up in another."""
@@ -83,9 +100,7 @@ def _band_sweeps(cost, lo, grey, p1, p2, edge_scale):
         raise ValueError(f"band paths: a band of {LANES} disparities (one vector), got {cost.shape[2]}")
     p2maps = _p2_maps(grey, p1, p2, edge_scale)
     down, up = np.empty_like(cost), np.empty_like(cost)
-    with ThreadPoolExecutor(2) as pool:
-        for f in [pool.submit(_band_paths, cost, lo, p2maps, dy, p1, out) for dy, out in ((1, down), (-1, up))]:
-            f.result()
+    _both_ways(_band_paths, (cost, lo, p2maps, 1, p1, down), (cost, lo, p2maps, -1, p1, up))
     down += up
     return down
 
@@ -148,8 +163,6 @@ def _full_sweeps(cost, grey, p1, p2, edge_scale):
         _full_paths(cost, p2maps, -1, p1, acc, True)
         return acc
     up = np.empty_like(cost)
-    with ThreadPoolExecutor(2) as pool:
-        for f in [pool.submit(_full_paths, cost, p2maps, dy, p1, vol, False) for dy, vol in ((1, acc), (-1, up))]:
-            f.result()
+    _both_ways(_full_paths, (cost, p2maps, 1, p1, acc, False), (cost, p2maps, -1, p1, up, False))
     acc += up
     return acc
