@@ -373,11 +373,10 @@ class DepthStream:
         lap("back to the RGB image")
         # The confidence is found on the rectified grid, whose rows the fill followed.
         msl_confidence = sample_ir_at_rgb(msl.confidence, msl_depth_m, rig)
-        feats, source = confidence_features(disp_rect, measured, hint_dense, rect.rectify_rgb_map(msl_confidence),
-                                            rgb_to_grey(left), cost_margin)
+        inputs = (disp_rect, measured, hint_dense, rect.rectify_rgb_map(msl_confidence), rgb_to_grey(left), cost_margin)
         if self.record_features:
-            self.last_features = (feats, source, disp_rect)
-        conf_rect = self.confidence_model.probability(self.method, feats, source)
+            self.last_features = (*confidence_features(*inputs), disp_rect)
+        conf_rect = self.confidence_model.predict(self.method, *inputs)
         confidence = np.nan_to_num(rect.to_original_rgb(conf_rect), nan=0.0)
         confidence[~np.isfinite(depth_m)] = 0.0
         confidence = np.rint(confidence * 255) / np.float32(255)  # the 256 levels of confidence.png

@@ -52,12 +52,12 @@ def family_name(method: str) -> str:
     return base if base in FAMILIES else Path(base).stem
 
 
-@nb.njit(cache=True)
+@nb.njit(parallel=True, cache=True)
 def _agreement(d, finite, out):
     """Per pixel: how many of the 8 answers two pixels away (rows and columns -2, 0, +2) lie within
     1 px of its disparity ``d`` (0 where it has none)."""
     h, w = d.shape
-    for y in range(h):
+    for y in nb.prange(h):
         for x in range(w):
             n = 0
             for dy in (-2, 0, 2):
@@ -71,12 +71,12 @@ def _agreement(d, finite, out):
             out[y, x] = n
 
 
-@nb.njit(cache=True)
+@nb.njit(parallel=True, cache=True)
 def _gaps(measured, disparity, gap, step):
     """Per pixel of a row hole: the distance to the nearer answer on its row and the disparity step
     between the answers either side (the one answer's value at a border: step 0)."""
     h, w = measured.shape
-    for y in range(h):
+    for y in nb.prange(h):
         left_x = np.full(w, -1, np.int64)
         last = -1
         for x in range(w):
@@ -97,6 +97,100 @@ def _gaps(measured, disparity, gap, step):
             gap[y, x] = min(da, db)
             if a >= 0 and b >= 0:
                 step[y, x] = abs(disparity[y, a] - disparity[y, b])
+
+
+@nb.njit(inline="always")
+def _pixel(y, x, d, finite, measured, msl_d, msl_margin, agree, gap, step, support, texture, cost_margin, median,
+           f, all_pixels):
+    """The features of pixel (y, x) into ``f`` (in :data:`FEATURES`' order); returns its source (an
+    index into :data:`SOURCES`, -1 = no answer, whose features are made only with ``all_pixels``).
+    ``msl_d``, ``msl_margin``, ``cost_margin``: (0, 0) arrays when there are none."""
+    src = -1
+    if finite[y, x]:
+        src = 1 if measured[y, x] else 2
+    if src < 0 and not all_pixels:
+        return src
+    dd = d[y, x]
+    margin = np.float32(0.0)
+    if src == 1 and msl_d.shape[0] > 0 and np.isfinite(msl_d[y, x]) and abs(dd - msl_d[y, x]) < 0.5:
+        src = 0
+        margin = np.float32(1.0)
+        if msl_margin.shape[0] > 0:
+            margin = np.float32(0.0) if np.isnan(msl_margin[y, x]) else msl_margin[y, x]
+    cost = np.float32(0.0)
+    if measured[y, x] and cost_margin.shape[0] > 0:
+        c = cost_margin[y, x]
+        cost = min(max((np.float32(0.0) if np.isnan(c) else c) * np.float32(4), np.float32(0)), np.float32(1))
+    rel = min(max(np.log((dd + np.float32(1)) / (median + np.float32(1))), np.float32(-2)), np.float32(2))
+    f[0] = 1.0
+    f[1] = margin
+    f[2] = cost
+    f[3] = agree[y, x] / np.float32(8)
+    f[4] = np.log1p(gap[y, x]) if gap[y, x] != 0 else np.float32(0.0)  # 0 at every answer
+    f[5] = min(step[y, x], np.float32(16)) / np.float32(16)
+    f[6] = support[y, x]
+    f[7] = min(texture[y, x] * np.float32(10), np.float32(1))
+    f[8] = np.log1p(dd)
+    f[9] = max(-rel, np.float32(0))
+    f[10] = max(rel, np.float32(0))
+    return src
+
+
+@nb.njit(parallel=True, cache=True)
+def _planes(d, finite, measured, msl_d, msl_margin, agree, gap, step, support, texture, cost_margin, median,
+            feats, source):
+    h, w = d.shape
+    for y in nb.prange(h):
+        f = np.empty(feats.shape[0], np.float32)
+        for x in range(w):
+            source[y, x] = _pixel(y, x, d, finite, measured, msl_d, msl_margin, agree, gap, step, support, texture,
+                                  cost_margin, median, f, True)
+            for k in range(f.shape[0]):
+                feats[k, y, x] = f[k]
+
+
+@nb.njit(parallel=True, cache=True)
+def _logistic(d, finite, measured, msl_d, msl_margin, agree, gap, step, support, texture, cost_margin, median,
+              weights, out):
+    h, w = d.shape
+    for y in nb.prange(h):
+        f = np.empty(weights.shape[1], np.float32)
+        for x in range(w):
+            src = _pixel(y, x, d, finite, measured, msl_d, msl_margin, agree, gap, step, support, texture,
+                         cost_margin, median, f, False)
+            if src < 0:
+                out[y, x] = 0.0
+                continue
+            z = np.float32(0.0)
+            for k in range(f.shape[0]):
+                z += weights[src, k] * f[k]
+            z = min(max(z, np.float32(-30)), np.float32(30))
+            out[y, x] = np.float32(1) / (np.float32(1) + np.exp(-z))
+
+
+def _inputs(disparity: np.ndarray, measured: np.ndarray, msl_disparity: np.ndarray | None,
+            msl_margin: np.ndarray | None, grey: np.ndarray, cost_margin: np.ndarray | None) -> tuple:
+    """What the per-pixel features are made of (:func:`_pixel`'s arguments after ``y, x``, less ``f``)."""
+    finite = np.isfinite(disparity)
+    measured = measured & finite
+    d = np.where(finite, disparity, 0).astype(np.float32)
+    agree = np.zeros(d.shape, np.float32)
+    _agreement(d, finite, agree)
+    gap = np.zeros(d.shape, np.float32)
+    step = np.zeros(d.shape, np.float32)
+    _gaps(np.ascontiguousarray(measured), d, gap, step)
+    support = cv2.blur(measured.astype(np.float32), (9, 9), borderType=cv2.BORDER_REFLECT)
+    g = grey.astype(np.float32)
+    mean = cv2.blur(g, (7, 7))
+    texture = np.sqrt(np.maximum(cv2.blur(g * g, (7, 7)) - mean * mean, 0))
+    median = np.float32(np.median(d[measured])) if measured.any() else np.float32(0.0)
+    none = np.zeros((0, 0), np.float32)
+
+    def given(a):
+        return none if a is None else np.ascontiguousarray(a, dtype=np.float32)
+
+    return (d, finite, measured, given(msl_disparity), given(msl_margin), agree, gap, step, support, texture,
+            given(cost_margin), median)
 
 
 def confidence_features(disparity: np.ndarray, measured: np.ndarray, msl_disparity: np.ndarray | None,
@@ -121,35 +215,9 @@ def confidence_features(disparity: np.ndarray, measured: np.ndarray, msl_dispari
         features (len(FEATURES), H, W) float32, and source (H, W) int8: an index into
         :data:`SOURCES`, -1 where ``disparity`` has no answer.
     """
-    h, w = disparity.shape
-    finite = np.isfinite(disparity)
-    measured = measured & finite
-    d = np.where(finite, disparity, 0).astype(np.float32)
-    source = np.full((h, w), -1, np.int8)
-    source[finite] = 2
-    source[measured] = 1
-    margin = np.zeros((h, w), np.float32)
-    if msl_disparity is not None:
-        is_msl = measured & np.isfinite(msl_disparity) & (np.abs(d - np.nan_to_num(msl_disparity)) < 0.5)
-        source[is_msl] = 0
-        margin[is_msl] = 1.0 if msl_margin is None else np.nan_to_num(msl_margin[is_msl], nan=0.0)
-    agree = np.zeros((h, w), np.float32)
-    _agreement(d, finite, agree)
-    gap = np.zeros((h, w), np.float32)
-    step = np.zeros((h, w), np.float32)
-    _gaps(np.ascontiguousarray(measured), d, gap, step)
-    support = cv2.blur(measured.astype(np.float32), (9, 9), borderType=cv2.BORDER_REFLECT)
-    g = grey.astype(np.float32)
-    mean = cv2.blur(g, (7, 7))
-    texture = np.sqrt(np.maximum(cv2.blur(g * g, (7, 7)) - mean * mean, 0))
-    cost = np.zeros((h, w), np.float32) if cost_margin is None else np.clip(np.nan_to_num(cost_margin) * 4, 0, 1)
-    cost[~measured] = 0.0
-    median = float(np.median(d[measured])) if measured.any() else 0.0
-    rel = np.clip(np.log((d + 1) / (median + 1)), -2, 2)
-    feats = np.empty((len(FEATURES), h, w), np.float32)  # one contiguous plane per feature
-    for i, plane in enumerate((1.0, margin, cost, agree / 8, np.log1p(gap), np.minimum(step, 16) / 16, support,
-                               np.minimum(texture * 10, 1), np.log1p(d), np.maximum(-rel, 0), np.maximum(rel, 0))):
-        feats[i] = plane
+    feats = np.empty((len(FEATURES),) + disparity.shape, np.float32)  # one contiguous plane per feature
+    source = np.empty(disparity.shape, np.int8)
+    _planes(*_inputs(disparity, measured, msl_disparity, msl_margin, grey, cost_margin), feats, source)
     return feats, source
 
 
@@ -164,6 +232,15 @@ class ConfidenceModel:
         network's own), else ``network``."""
         name = family_name(method)
         return name if name in self.weights else "network"
+
+    def predict(self, method: str, disparity: np.ndarray, measured: np.ndarray, msl_disparity: np.ndarray | None,
+                msl_margin: np.ndarray | None, grey: np.ndarray, cost_margin: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`probability` of :func:`confidence_features` (same arguments), pixel by pixel without
+        the feature planes."""
+        w = np.ascontiguousarray(self.weights[self.family(method)], np.float32)
+        out = np.empty(disparity.shape, np.float32)
+        _logistic(*_inputs(disparity, measured, msl_disparity, msl_margin, grey, cost_margin), w, out)
+        return out
 
     def probability(self, method: str, features: np.ndarray, source: np.ndarray) -> np.ndarray:
         """(H, W) float32 in [0, 1]: the chance each pixel is within 2 px of the truth; 0 without an
@@ -213,5 +290,5 @@ def disparity_confidence(method: str, disparity: np.ndarray, measured: np.ndarra
     Returns:
         (H, W) float32 in [0, 1]; 0 where ``disparity`` has no answer.
     """
-    feats, source = confidence_features(disparity, measured, msl_disparity, msl_margin, grey, cost_margin)
-    return (model or load_confidence_model()).probability(method, feats, source)
+    return (model or load_confidence_model()).predict(method, disparity, measured, msl_disparity, msl_margin, grey,
+                                                      cost_margin)
