@@ -348,7 +348,7 @@ class DepthStream:
             clock = now
 
         if msl is None:
-            msl = msl_depth(ir, self.reference, rig, cfg.msl, cfg.min_depth_m, self.prepared)
+            msl = msl_depth(ir, self.reference, rig, cfg.msl, cfg.min_depth_m, self.prepared, self.uses_guide)
         lap("structured light")
         capture = Capture(rgb, ir, self.reference, rig)
         z_rect, hint_dense, msl = msl_hints(ir, capture, rect, cfg.msl, msl, cfg.min_depth_m)

@@ -21,6 +21,7 @@ from monobino.io.preview import error_map
 from monobino.pipeline import DepthResult, is_network, run_pipeline
 from monobino.reproject import sample_hints
 from monobino.rig import rectification
+from monobino.structured_light import msl_depth
 
 __all__ = ["EvaluationConfig", "evaluate_capture", "evaluate_folder"]
 
@@ -51,10 +52,12 @@ def evaluate_capture(capture: Capture, config: EvaluationConfig, maps_dir: Path 
         if cond == "off" and capture.ir_off is None:
             continue
         out[cond] = {}
-        msl = None
+        # Structured light once per projector state, with the fusion's weak-match guide (a method
+        # that does not use it ignores it).
+        msl = msls[cond] = msl_depth(capture.ir if cond == "on" else capture.ir_off, capture.reference, capture.rig,
+                                     config.pipeline.msl, config.pipeline.min_depth_m)
         for method in config.methods:
             res = run_pipeline(capture, method, config.pipeline, projector=cond, msl=msl)
-            msl = msls[cond] = res.msl
             if on_result is not None:
                 on_result(res, cond)
             if cond == "on":

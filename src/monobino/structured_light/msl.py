@@ -105,7 +105,8 @@ def _eq1(shift, inv_a, inv_b, inv_c, f_b, z_min, z_max, bf_m, inv_z_ref, depth, 
 
 
 def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig = MSLConfig(),
-              min_depth_m: float = MIN_DEPTH_M, prepared: PreparedReference | None = None) -> MSLResult:
+              min_depth_m: float = MIN_DEPTH_M, prepared: PreparedReference | None = None,
+              with_guide: bool = True) -> MSLResult:
     """Structured-light depth from the live IR image and the reference image.
 
     Args:
@@ -117,6 +118,8 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
         prepared: :func:`prepare_reference` of ``reference`` with the same rig, config and
             ``min_depth_m``, held by a caller that processes many frames (else looked up in a cache
             by the reference's content).
+        with_guide: also make :attr:`MSLResult.guide_depth_m` (the weak matches, for the classical
+            fusion); False: leave it None, for a caller that does not use it.
 
     Returns:
         :class:`MSLResult` on the undistorted IR pixel grid (the IR image itself when it has no
@@ -158,7 +161,7 @@ def msl_depth(ir: np.ndarray, reference: np.ndarray, rig: Rig, config: MSLConfig
         conf[lcn] = m2[lcn]
     guide = None
     if weak < config.uniqueness:
-        if np.mean(reported | lcn) >= config.weak_frame_share:
+        if with_guide and np.mean(reported | lcn) >= config.weak_frame_share:
             guide = shift.copy()
             if max_size > 0:
                 guide[remove_speckles(guide, prep.t_min, prep.n_hyp, max_size, config.speckle_range_px)] = np.nan
