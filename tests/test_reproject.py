@@ -79,3 +79,28 @@ def test_a_surface_missing_from_the_ir_map_does_not_let_the_background_through()
         assert leak.any() == leaks, (hole_len, leak.sum())
     # Where nothing is missing the occluders change nothing.
     np.testing.assert_array_equal(ir_depth_to_rgb(full, rig), truth)
+
+
+def test_reprojection_into_a_distorted_rgb_camera_and_back():
+    """A rotated rig with two image sizes and RGB lens distortion (d415-quarter): the IR ground truth
+    moved into the distorted RGB image matches the RGB ground truth, and looking the IR map up again
+    at those RGB pixels gives back the IR depth of the same points."""
+    from monobino.reproject import sample_ir_at_rgb
+    from monobino.rig import preset
+    from monobino.simulate import SceneConfig, SimConfig, simulate_capture
+
+    rig = preset("d415-quarter")
+    assert rig.rgb.has_distortion and rig.rgb.size != rig.ir.size
+    cap = simulate_capture(rig, 4, SimConfig(scene=SceneConfig(textured_fraction=0.0)))
+    z = ir_depth_to_rgb(cap.gt.depth_ir_m, rig)
+    gt = cap.gt.depth_m
+    visible = ~cap.gt.occluded & np.isfinite(gt)
+    both = np.isfinite(z) & visible
+    assert both.sum() > 0.8 * visible.sum()  # the IR camera sees less of the room than the RGB one
+    rel = np.abs(z[both] / gt[both] - 1)
+    assert np.median(rel) < 1e-3 and np.mean(rel > 0.01) < 0.01
+    back = sample_ir_at_rgb(cap.gt.depth_ir_m, gt, rig)  # IR z of the IR pixel each RGB point lands on
+    pts = np.isfinite(back) & visible
+    assert pts.mean() > 0.5 * visible.mean()
+    # The same surface seen from the IR camera: its IR z differs from the RGB z by the rig's offset only.
+    assert np.median(np.abs(back[pts] - gt[pts])) < 0.05

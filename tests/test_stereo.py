@@ -132,13 +132,15 @@ def test_guided_sgm_equals_a_numpy_reference_and_gsm_changes_only_what_hints_rea
 
     cfg = GuidedSGMConfig()
     fast = {}
-    for drop in (True, False):
+    for drop, nd in ((True, 12), (False, 12), (True, 23)):  # 23: a range of more than one vector, padded to 32
         c = replace(cfg, drop_border=drop)
-        fast[drop] = guided_sgm_disparity(left, right, 12, None, c)
-        want = _reference_sgm(left, right, 12, c)
-        np.testing.assert_array_equal(np.isnan(fast[drop]), np.isnan(want))
-        np.testing.assert_allclose(fast[drop][np.isfinite(fast[drop])], want[np.isfinite(want)], atol=1e-4)
-        assert np.isfinite(fast[drop]).mean() > 0.5
+        got = guided_sgm_disparity(left, right, nd, None, c)
+        want = _reference_sgm(left, right, nd, c)
+        np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+        np.testing.assert_allclose(got[np.isfinite(got)], want[np.isfinite(want)], atol=1e-4)
+        assert np.isfinite(got).mean() > 0.5
+        if nd == 12:
+            fast[drop] = got
     # A match whose cost window (census radius 3 + block half-size 2) reaches past the right image's
     # left edge is dropped: at the true 4 px, columns 0..8; without the check, columns from 4 answer.
     assert np.isnan(fast[True][:, :9]).all()
