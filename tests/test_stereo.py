@@ -287,6 +287,20 @@ def test_band_paths_equal_a_numpy_reference_with_bands_that_move():
     np.testing.assert_array_equal(got, want)
 
 
+def test_whole_range_sweeps_one_after_the_other_equal_the_two_threads(monkeypatch):
+    """A volume too large for two path volumes gets its two sweeps one after the other into one."""
+    from monobino.stereo.sgm import paths
+
+    rng = np.random.default_rng(6)
+    cost = rng.integers(0, 300, (12, 20, 32)).astype(np.int16)
+    cost[..., 23:] = paths._OUT_OF_BAND  # a range of 23 padded to two vectors
+    grey = rng.random((12, 20)).astype(np.float32)
+    args = (cost, grey, np.int16(120), np.int16(900), np.float32(0.08))
+    parallel = paths._full_sweeps(*args)
+    monkeypatch.setattr(paths, "_SWEEPS_IN_PARALLEL_BYTES", 0)
+    np.testing.assert_array_equal(paths._full_sweeps(*args)[..., :23], parallel[..., :23])
+
+
 def test_band_costs_are_the_full_cost_volume_at_each_pixels_band():
     import cv2
 

@@ -39,6 +39,16 @@ def _p2_maps(grey, p1, p2, edge_scale):
     return out
 
 
+@nb.njit(inline="always")
+def _previous(p, y, x, dy, first):
+    """Path ``p`` (0: along the row, 1-3: from the previous row) of pixel (y, x) in the pass ``dy``:
+    its previous pixel (ys, xs), and the parities that index the path buffers, this pixel's and
+    the previous one's (a path along the row by column, the others by row)."""
+    if p == 0:
+        return y, x - dy, x & 1, (x - dy) & 1
+    return y - dy, x - _DIRECTIONS[first + p, 1], y & 1, 1 - (y & 1)
+
+
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def _band_paths(cost, lo, p2maps, dy, p1, acc):
     """acc = the sum of the four paths that run down (``dy`` = 1: from above and from the left) or
@@ -57,15 +67,11 @@ def _band_paths(cost, lo, p2maps, dy, p1, acc):
     buf = np.full((4, 2, w, pad), _OUT_OF_BAND, np.int16)
     for i in range(h):
         y = i if dy == 1 else h - 1 - i
-        s = y & 1
         for t in range(w):
             x = t if dy == 1 else w - 1 - t
             at = (y * w + x) * nk  # this pixel's band in cost and acc
             for p in range(4):
-                if p == 0:
-                    ys, xs, par, prev_par = y, x - dy, x & 1, (x - dy) & 1
-                else:
-                    ys, xs, par, prev_par = y - dy, x - _DIRECTIONS[first + p, 1], s, 1 - s
+                ys, xs, par, prev_par = _previous(p, y, x, dy, first)
                 dst = ((p * 2 + par) * w + x) * pad + nk + 2
                 if 0 <= ys < h and 0 <= xs < w:
                     src = ((p * 2 + prev_par) * w + xs) * pad
@@ -122,17 +128,13 @@ def _full_paths(cost, p2maps, dy, p1, acc, add):
     buf = np.full((4, 2, w, pad), _OUT_OF_BAND, np.int16)
     for i in range(h):
         y = i if dy == 1 else h - 1 - i
-        s = y & 1
         for t in range(w):
             x = t if dy == 1 else w - 1 - t
             at = (y * w + x) * ndp
             for p in range(4):
-                if p == 0:
-                    ys, xs, par, prev_par = y, x - dy, x & 1, (x - dy) & 1
-                else:
-                    ys, xs, par, prev_par = y - dy, x - _DIRECTIONS[first + p, 1], s, 1 - s
+                ys, xs, par, prev_par = _previous(p, y, x, dy, first)
                 dst = ((p * 2 + par) * w + x) * pad + 1
-                first_path = add is False and p == 0
+                first_path = p == 0 and not add
                 if 0 <= ys < h and 0 <= xs < w:
                     src = ((p * 2 + prev_par) * w + xs) * pad + 1
                     m = _OUT_OF_BAND
