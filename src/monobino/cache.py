@@ -1,5 +1,5 @@
 """One small bounded cache for the device constants computed once and reused frame after frame
-(rectification maps, the prepared reference image, SGM's path-sum buffers)."""
+(rectification maps, the prepared reference image, the reprojection's rays)."""
 
 from __future__ import annotations
 

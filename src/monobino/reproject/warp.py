@@ -161,6 +161,12 @@ def _ir_rays_in_target(rig: Rig, R: np.ndarray | None) -> tuple[np.ndarray, np.n
     return _WARPS.get(("ir rays", _key(T, R, rig.ir.K, np.array(rig.ir.size))), make)
 
 
+@nb.njit(inline="always", boundscheck=False)
+def _point(z, rays, y, x, centre):
+    """The point at depth ``z`` along pixel (y, x)'s ray: ``z * rays[y, x] + centre`` (X, Y, Z)."""
+    return (z * rays[y, x, 0] + centre[0], z * rays[y, x, 1] + centre[1], z * rays[y, x, 2] + centre[2])
+
+
 @nb.njit(cache=True, boundscheck=False)
 def _splat_rays(z_ir, rays, centre, fx, fy, cx, cy, h, w):
     """Z-buffer of the points ``z * ray + centre`` of an IR depth map in a pinhole target (no
@@ -172,9 +178,7 @@ def _splat_rays(z_ir, rays, centre, fx, fy, cx, cy, h, w):
             z = z_ir[yi, xi]
             if not (z > 0) or not np.isfinite(z):
                 continue
-            X = z * rays[yi, xi, 0] + centre[0]
-            Y = z * rays[yi, xi, 1] + centre[1]
-            Z = z * rays[yi, xi, 2] + centre[2]
+            X, Y, Z = _point(z, rays, yi, xi, centre)
             if not Z > 1e-6:
                 continue
             x = int(np.floor(fx * X / Z + cx + 0.5))
@@ -275,9 +279,7 @@ def _look_up(values, z_rgb, rays, centre, fx, fy, cx, cy):
             z = z_rgb[y, x]
             if not (z > 0) or not np.isfinite(z):
                 continue
-            X = z * rays[y, x, 0] + centre[0]
-            Y = z * rays[y, x, 1] + centre[1]
-            Z = z * rays[y, x, 2] + centre[2]
+            X, Y, Z = _point(z, rays, y, x, centre)
             if not Z > 0:
                 continue
             iu, iv = np.rint(fx * X / Z + cx), np.rint(fy * Y / Z + cy)

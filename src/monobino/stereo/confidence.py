@@ -139,6 +139,7 @@ def _pixel(y, x, d, finite, measured, msl_d, msl_margin, agree, gap, step, suppo
 @nb.njit(parallel=True, cache=True)
 def _planes(d, finite, measured, msl_d, msl_margin, agree, gap, step, support, texture, cost_margin, median,
             feats, source):
+    """Every pixel's features into ``feats`` (len(FEATURES), H, W) and its source into ``source``."""
     h, w = d.shape
     for y in nb.prange(h):
         f = np.empty(feats.shape[0], np.float32)
@@ -152,6 +153,8 @@ def _planes(d, finite, measured, msl_d, msl_margin, agree, gap, step, support, t
 @nb.njit(parallel=True, cache=True)
 def _logistic(d, finite, measured, msl_d, msl_margin, agree, gap, step, support, texture, cost_margin, median,
               weights, out):
+    """Every pixel's probability into ``out``: the logistic model ``weights`` (len(SOURCES),
+    len(FEATURES)) of its source on its features; 0 without an answer."""
     h, w = d.shape
     for y in nb.prange(h):
         f = np.empty(weights.shape[1], np.float32)

@@ -180,9 +180,9 @@ def _raw_row(cl, cr, y, nd, half, out):
 @nb.njit(parallel=True, cache=True, boundscheck=False)
 def _full_costs(cl, cr, hints, nd, half, br, mult, lam, sigma, chunks):
     """(H, W, D') int16 cost volume of the whole range, padded with :data:`_OUT_OF_BAND` to D', a
-    multiple of :data:`monobino.stereo.sgm.simd.WIDE` (:func:`monobino.stereo.sgm.paths._full_paths`): the census costs summed over the block
-    (replicated borders), in COST_SCALE units (``round(block sum * mult / 2^16)``), GSM-modulated
-    where a pixel has a hint. The image is cut into ``chunks`` bands of rows, matched in parallel;
+    multiple of :data:`monobino.stereo.sgm.simd.WIDE` (:func:`monobino.stereo.sgm.paths._full_paths`):
+    the census costs summed over the block (replicated borders), in COST_SCALE units
+    (``round(block sum * mult / 2^16)``), GSM-modulated where a pixel has a hint. The image is cut into ``chunks`` bands of rows, matched in parallel;
     within a band each row's Hamming counts are computed once (a ring of the block's rows), the
     block's column sums slide down the rows and its box slides along each row."""
     h, w = cl.shape

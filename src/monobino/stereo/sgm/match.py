@@ -24,13 +24,16 @@ def _pool_hints(hints: np.ndarray) -> np.ndarray:
 
 @nb.njit(parallel=True, cache=True)
 def _pool_blocks(hints, out):
+    """:func:`_pool_hints` of each 2×2 block into ``out``, NaN-aware."""
     h, w = out.shape
     for y in nb.prange(h):
         for x in range(w):
             hi, lo = -np.inf, np.inf
-            for v in (hints[2 * y, 2 * x], hints[2 * y, 2 * x + 1], hints[2 * y + 1, 2 * x], hints[2 * y + 1, 2 * x + 1]):
-                if not np.isnan(v):
-                    hi, lo = max(hi, v), min(lo, v)
+            for dy in range(2):
+                for dx in range(2):
+                    v = hints[2 * y + dy, 2 * x + dx]
+                    if not np.isnan(v):
+                        hi, lo = max(hi, v), min(lo, v)
             out[y, x] = np.float32(hi / 2) if hi >= lo and hi - lo <= 2.0 else np.nan
 
 
