@@ -90,7 +90,12 @@ process (a data-loading worker) starts its own, as it inherits the pool but not 
 
 
 def _both_ways(kernel, down_args, up_args):
-    """``kernel(*down_args)`` and ``kernel(*up_args)`` at once, in :data:`_POOL`'s two threads."""
+    """``kernel(*down_args)`` and ``kernel(*up_args)`` at once, in :data:`_POOL`'s two threads; one
+    after the other where numba may use one thread (``MONOBINO_THREADS=1``, a data-loading worker)."""
+    if nb.get_num_threads() < 2:
+        kernel(*down_args)
+        kernel(*up_args)
+        return
     pool = _POOL.get(os.getpid())
     if pool is None:
         _POOL.clear()
