@@ -328,7 +328,8 @@ class DepthStream:
         Args:
             rgb: (H, W, 3) float32 in [0, 1], the RGB image.
             ir: (H, W) float32 in [0, 1], the IR image (projector on, or off for a passive pair).
-            msl: a structured-light result already computed for ``ir``.
+            msl: a structured-light result already computed for ``ir`` (with its weak-match guide,
+                :func:`msl_depth`'s default, where the method is the fusion or starts from it).
             hints: (H, W) float32 hint disparity in the rectified left view, pixels, NaN = none, to
                 use instead of the structured light's (e.g. sparse GT samples, the paper's Table 1).
         """
