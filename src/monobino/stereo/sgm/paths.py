@@ -10,7 +10,8 @@ import numba as nb
 import numpy as np
 
 from monobino.stereo.sgm.costs import _OUT_OF_BAND
-from monobino.stereo.sgm.simd import LANES, WIDE, band_min, band_start, band_step, wide_min, wide_start, wide_step
+from monobino.stereo.sgm.simd import (LANES, WIDE, band_min, band_start, band_step, band_sum4, wide_min, wide_start,
+                                      wide_step, wide_sum4)
 
 
 @nb.njit(inline="always")
@@ -49,6 +50,14 @@ def _previous(p, y, x, dy, first):
     return y - dy, x - _DIRECTIONS[first + p, 1], y & 1, 1 - (y & 1)
 
 
+@nb.njit(inline="always")
+def _destinations(x, y, w, pad, lane0):
+    """Where pixel (y, x)'s four path vectors of a pass go in the path buffer (4, 2, W, pad), flat,
+    at lane ``lane0``: along the row by the column's parity, the others by the row's."""
+    return (((0 * 2 + (x & 1)) * w + x) * pad + lane0, ((1 * 2 + (y & 1)) * w + x) * pad + lane0,
+            ((2 * 2 + (y & 1)) * w + x) * pad + lane0, ((3 * 2 + (y & 1)) * w + x) * pad + lane0)
+
+
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def _band_paths(cost, lo, p2maps, dy, p1, acc):
     """acc = the sum of the four paths that run down (``dy`` = 1: from above and from the left) or
@@ -77,10 +86,10 @@ def _band_paths(cost, lo, p2maps, dy, p1, acc):
                     src = ((p * 2 + prev_par) * w + xs) * pad
                     o = nk + 2 + min(max(lo[y, x] - lo[ys, xs], -nk - 1), nk + 1)  # buf[src + o + k]: lo[y, x] + k
                     m = band_min(buf, src + nk + 2, _OUT_OF_BAND)
-                    band_step(buf, src + o, dst, cost, at, acc, at, p == 0, m, p1,
-                              np.int16(m + p2maps[first + p, y, x]))
+                    band_step(buf, src + o, dst, cost, at, m, p1, np.int16(m + p2maps[first + p, y, x]))
                 else:
-                    band_start(cost, at, buf, dst, acc, at, p == 0)
+                    band_start(cost, at, buf, dst)
+            band_sum4(buf, *_destinations(x, y, w, pad, nk + 2), acc, at, True)
 
 
 _POOL: dict[int, ThreadPoolExecutor] = {}
@@ -139,7 +148,6 @@ def _full_paths(cost, p2maps, dy, p1, acc, add):
             for p in range(4):
                 ys, xs, par, prev_par = _previous(p, y, x, dy, first)
                 dst = ((p * 2 + par) * w + x) * pad + 1
-                first_path = p == 0 and not add
                 if 0 <= ys < h and 0 <= xs < w:
                     src = ((p * 2 + prev_par) * w + xs) * pad + 1
                     m = _OUT_OF_BAND
@@ -147,10 +155,13 @@ def _full_paths(cost, p2maps, dy, p1, acc, add):
                         m = wide_min(buf, src + j, m)
                     far = np.int16(m + p2maps[first + p, y, x])
                     for j in range(0, ndp, WIDE):
-                        wide_step(buf, src + j, dst + j, cost, at + j, acc, at + j, first_path, m, p1, far)
+                        wide_step(buf, src + j, dst + j, cost, at + j, m, p1, far)
                 else:
                     for j in range(0, ndp, WIDE):
-                        wide_start(cost, at + j, buf, dst + j, acc, at + j, first_path)
+                        wide_start(cost, at + j, buf, dst + j)
+            d0, d1, d2, d3 = _destinations(x, y, w, pad, 1)
+            for j in range(0, ndp, WIDE):
+                wide_sum4(buf, d0 + j, d1 + j, d2 + j, d3 + j, acc, at + j, not add)
 
 
 _SWEEPS_IN_PARALLEL_BYTES = 64 << 20

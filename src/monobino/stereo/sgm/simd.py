@@ -87,20 +87,18 @@ def _path_intrinsics(n: int):
         return types.int16(buf, types.intp, types.int16), codegen
 
     @intrinsic
-    def step(typingctx, buf, prev_at, dst_at, cost, cost_at, tot, tot_at, first, m, p1, far):
+    def step(typingctx, buf, prev_at, dst_at, cost, cost_at, m, p1, far):
         """One SGM path step on n disparities: with ``prev = buf[prev_at - 1 .. prev_at + n]`` the
         previous pixel's path vector at these disparities - 1 .. + n and ``c = cost[cost_at ..]``,
-        ``v = c + min(prev, min(prev - 1, prev + 1) + p1, far) - m`` goes to ``buf[dst_at ..]`` and
-        to ``tot[tot_at ..]`` (``first``: written, else added). ``m``: the previous vector's
-        minimum; ``far``: m + the large penalty."""
-        if not all(_is_c_array(a, types.int16) for a in (buf, cost, tot)):
+        ``v = c + min(prev, min(prev - 1, prev + 1) + p1, far) - m`` goes to ``buf[dst_at ..]``.
+        ``m``: the previous vector's minimum; ``far``: m + the large penalty."""
+        if not all(_is_c_array(a, types.int16) for a in (buf, cost)):
             return None
-        sig = types.void(buf, types.intp, types.intp, cost, types.intp, tot, types.intp, types.boolean,
-                         types.int16, types.int16, types.int16)
+        sig = types.void(buf, types.intp, types.intp, cost, types.intp, types.int16, types.int16, types.int16)
 
         def codegen(context, builder, signature, args):
-            buf_v, prev_at, dst_at, cost_v, cost_at, tot_v, tot_at, first_v, m_v, p1_v, far_v = args
-            bty, cty, tty = signature.args[0], signature.args[3], signature.args[5]
+            buf_v, prev_at, dst_at, cost_v, cost_at, m_v, p1_v, far_v = args
+            bty, cty = signature.args[0], signature.args[3]
             one = ir.Constant(prev_at.type, 1)
             below, same, above = (_load(builder, _pointer(context, builder, bty, buf_v, at, vty))
                                   for at in (builder.sub(prev_at, one), prev_at, builder.add(prev_at, one)))
@@ -109,34 +107,50 @@ def _path_intrinsics(n: int):
             best = _smin(builder, _smin(builder, same, near), _splat(builder, far_v, n))
             v = builder.sub(builder.add(c, best), _splat(builder, m_v, n))
             builder.store(v, _pointer(context, builder, bty, buf_v, dst_at, vty), align=2)
-            _add_to(context, builder, tty, tot_v, tot_at, v, first_v)
             return context.get_dummy_value()
 
         return sig, codegen
 
     @intrinsic
-    def start(typingctx, cost, cost_at, buf, dst_at, tot, tot_at, first):
-        """A path's first pixel: its costs ``cost[cost_at ..]`` go to ``buf[dst_at ..]`` and to
-        ``tot[tot_at ..]`` (``first``: written, else added)."""
-        if not all(_is_c_array(a, types.int16) for a in (cost, buf, tot)):
+    def start(typingctx, cost, cost_at, buf, dst_at):
+        """A path's first pixel: its costs ``cost[cost_at ..]`` go to ``buf[dst_at ..]``."""
+        if not all(_is_c_array(a, types.int16) for a in (cost, buf)):
             return None
-        sig = types.void(cost, types.intp, buf, types.intp, tot, types.intp, types.boolean)
 
         def codegen(context, builder, signature, args):
-            cost_v, cost_at, buf_v, dst_at, tot_v, tot_at, first_v = args
-            cty, bty, tty = signature.args[0], signature.args[2], signature.args[4]
-            c = _load(builder, _pointer(context, builder, cty, cost_v, cost_at, vty))
-            builder.store(c, _pointer(context, builder, bty, buf_v, dst_at, vty), align=2)
-            _add_to(context, builder, tty, tot_v, tot_at, c, first_v)
+            cost_v, cost_at, buf_v, dst_at = args
+            c = _load(builder, _pointer(context, builder, signature.args[0], cost_v, cost_at, vty))
+            builder.store(c, _pointer(context, builder, signature.args[2], buf_v, dst_at, vty), align=2)
+            return context.get_dummy_value()
+
+        return types.void(cost, types.intp, buf, types.intp), codegen
+
+    @intrinsic
+    def sum4(typingctx, buf, a0, a1, a2, a3, tot, tot_at, first):
+        """``tot[tot_at ..] (+)= buf[a0 ..] + buf[a1 ..] + buf[a2 ..] + buf[a3 ..]`` (``first``:
+        written, else added): a pixel's four paths of one pass, added once (in registers, not
+        through memory after each path)."""
+        if not all(_is_c_array(a, types.int16) for a in (buf, tot)):
+            return None
+        sig = types.void(buf, types.intp, types.intp, types.intp, types.intp, tot, types.intp, types.boolean)
+
+        def codegen(context, builder, signature, args):
+            buf_v, a0, a1, a2, a3, tot_v, tot_at, first_v = args
+            bty, tty = signature.args[0], signature.args[5]
+            v = None
+            for at in (a0, a1, a2, a3):
+                x = _load(builder, _pointer(context, builder, bty, buf_v, at, vty))
+                v = x if v is None else builder.add(v, x)
+            _add_to(context, builder, tty, tot_v, tot_at, v, first_v)
             return context.get_dummy_value()
 
         return sig, codegen
 
-    return vmin, step, start
+    return vmin, step, start, sum4
 
 
-band_min, band_step, band_start = _path_intrinsics(LANES)
-wide_min, wide_step, wide_start = _path_intrinsics(WIDE)
+band_min, band_step, band_start, band_sum4 = _path_intrinsics(LANES)
+wide_min, wide_step, wide_start, wide_sum4 = _path_intrinsics(WIDE)
 
 
 @intrinsic
