@@ -398,3 +398,38 @@ def test_an_even_or_empty_sgm_block_is_refused_not_rounded():
         with pytest.raises(MonobinoError, match=f"sgm.block: .* got {block}"):
             guided_sgm_disparity(img, img, 8, None, GuidedSGMConfig(block=block))
     assert np.isfinite(guided_sgm_disparity(img, np.roll(img, -2, 1), 8, None, GuidedSGMConfig(block=3))).any()
+
+
+def test_gsm_by_vectors_rounds_every_cost_as_the_exact_formula():
+    """GSM's float32 exponential (eight lanes at once) must give the float64 formula's rounded costs:
+    a lane it is unsure of is left to the exact formula, and those are few."""
+    import numba as nb
+
+    from monobino.stereo.sgm.simd import LANES, gsm_lanes
+
+    @nb.njit
+    def both(costs, d0s, gs, lam, sigma, fast, exact, unsure):
+        for i in range(costs.shape[0]):
+            v = costs[i].copy()
+            unsure[i] = gsm_lanes(v, 0, d0s[i], gs[i], lam, sigma, LANES - i % 3, 300)
+            fast[i] = v
+            for k in range(LANES):
+                d = d0s[i] + k
+                f = np.float32(lam * np.exp(-((d - gs[i]) ** 2) / (2 * sigma * sigma)))
+                exact[i, k] = np.int16(np.floor(np.float32(300) - f * np.float32(300 - costs[i, k]) + np.float32(0.5)))
+
+    rng = np.random.default_rng(7)
+    n = 60_000
+    costs = rng.integers(0, 301, (n, LANES)).astype(np.int16)
+    d0s = rng.integers(0, 200, n).astype(np.int64)
+    gs = (d0s + rng.uniform(-2, 10, n)).astype(np.float32)
+    counts = LANES - np.arange(n) % 3
+    for lam, sigma in ((10.0, 1.0), (14.5, 0.6), (2.0, 3.0)):
+        fast, exact, unsure = np.empty_like(costs), np.empty_like(costs), np.empty(n, np.int64)
+        both(costs, d0s, gs, np.float32(lam), np.float32(sigma), fast, exact, unsure)
+        bits = np.unpackbits(unsure.astype(np.uint8)[:, None], axis=1, bitorder="little").astype(bool)
+        inside = np.arange(LANES)[None, :] < counts[:, None]
+        sure = inside & ~bits
+        np.testing.assert_array_equal(fast[sure], exact[sure])
+        np.testing.assert_array_equal(fast[~sure], costs[~sure])  # unsure and uncounted lanes untouched
+        assert not (bits & ~inside).any() and 0 < bits.mean() < 0.03

@@ -8,7 +8,7 @@ import cv2
 import numba as nb
 import numpy as np
 
-from monobino.stereo.sgm.simd import LANES, WIDE, hamming_add, hamming_store, popcount
+from monobino.stereo.sgm.simd import LANES, WIDE, gsm_lanes, hamming_add, hamming_store, popcount
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
@@ -105,23 +105,36 @@ def _gsm_reach(lam, sigma):
 
 
 @nb.njit(inline="always", boundscheck=False)
-def _gsm_band(out, l0, g, nd, lam, sigma, reach):
-    """GSM at a pixel with hint g, on its costs ``out[k]`` of disparities l0 + k: the score S - C
-    becomes C' = S - lam exp(-(d - g)^2 / 2 sigma^2) (S - C), rounded; computed within ``reach``
-    of g (:func:`_gsm_reach`), C' = S beyond. A hint beyond the search range ``nd`` (a near
-    surface, a scaled training crop) leaves every cost at S. (Three plain loops, not one with a
-    branch per disparity: 3.6x faster.)"""
-    n = out.shape[0]
+def _gsm_band(out, n, l0, g, nd, lam, sigma, reach):
+    """GSM at a pixel with hint g, on its ``n`` costs ``out[k]`` of disparities l0 + k: the score
+    S - C becomes C' = S - lam exp(-(d - g)^2 / 2 sigma^2) (S - C), rounded; computed within
+    ``reach`` of g (:func:`_gsm_reach`), C' = S beyond. A hint beyond the search range ``nd`` (a near
+    surface, a scaled training crop) leaves every cost at S. Eight disparities at a time by a
+    float32 exponential (:func:`monobino.stereo.sgm.simd.gsm_lanes`), exactly (float64 ``exp``)
+    where its rounding could differ, so the costs are those of the exact formula."""
     k0 = min(max(max(0, int(np.ceil(g - reach))) - l0, 0), n)
     k1 = min(max(min(nd, int(np.floor(g + reach)) + 1) - l0, k0), n)
     for k in range(k0):
         out[k] = COST_SCALE
-    for k in range(k0, k1):
-        d = l0 + k
-        f = np.float32(lam * np.exp(-((d - g) ** 2) / (2 * sigma * sigma)))
-        out[k] = np.int16(np.floor(np.float32(COST_SCALE) - f * np.float32(COST_SCALE - out[k]) + np.float32(0.5)))
     for k in range(k1, n):
         out[k] = COST_SCALE
+    for k in range(k0, k1, LANES):
+        unsure = gsm_lanes(out, k, l0 + k, g, lam, sigma, min(LANES, k1 - k), COST_SCALE)
+        while unsure:
+            i = k + _lowest_bit(unsure)
+            unsure &= unsure - 1
+            d = l0 + i
+            f = np.float32(lam * np.exp(-((d - g) ** 2) / (2 * sigma * sigma)))
+            out[i] = np.int16(np.floor(np.float32(COST_SCALE) - f * np.float32(COST_SCALE - out[i]) + np.float32(0.5)))
+
+
+@nb.njit(inline="always")
+def _lowest_bit(m):
+    """Index of the lowest set bit of m > 0."""
+    i = 0
+    while not (m >> i) & 1:
+        i += 1
+    return i
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
@@ -156,7 +169,7 @@ def _band_costs(cl, cr, hints, lo, nd, half, br, mult, lam, sigma, cost, chunks)
                     out[k] = np.int16((s[k] * mult + 32768) >> 16)
                 g = hints[y, x]
                 if np.isfinite(g):
-                    _gsm_band(out, l0, g, nd, lam, sigma, reach)
+                    _gsm_band(out, nk, l0, g, nd, lam, sigma, reach)
 
 
 @nb.njit(inline="always", boundscheck=False)
@@ -221,10 +234,10 @@ def _full_costs(cl, cr, hints, nd, half, br, mult, lam, sigma, chunks):
                     xin, xout = min(x + br, w - 1), max(x - br - 1, 0)
                     for d in range(nd):
                         s[d] += vsum[xin, d] - vsum[xout, d]
-                out = cost[y, x, :nd]
+                out = cost[y, x]
                 for d in range(nd):
                     out[d] = np.int16((s[d] * mult + 32768) >> 16)
                 g = hints[y, x]
                 if np.isfinite(g):
-                    _gsm_band(out, 0, g, nd, lam, sigma, reach)
+                    _gsm_band(out, nd, 0, g, nd, lam, sigma, reach)
     return cost

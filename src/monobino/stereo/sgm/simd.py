@@ -215,3 +215,87 @@ def hamming_store(typingctx, code, cr, cr_at, out, out_at):
         return context.get_dummy_value()
 
     return sig, codegen
+
+
+GSM_GUARD = 1e-2
+"""How close to a rounding boundary :func:`gsm_lanes` leaves a cost to the exact formula: its
+float32 Gaussian is within a few ulp of the exact one's, which moves the rounded value's argument by
+less than 4e-3 (301 × 14.6 × 5e-7 plus three float32 roundings); a lane whose argument lies farther
+than this from an integer rounds as the exact formula does."""
+
+
+def _vcall(builder, name, vty, *args):
+    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(vty, [a.type for a in args]), name)
+    return builder.call(fn, list(args))
+
+
+@intrinsic
+def gsm_lanes(typingctx, out, at, d0, g, lam, sigma, count, scale):
+    """GSM on ``count`` (1 .. LANES) int16 costs ``out[at ..]`` of disparities d0, d0 + 1, ..: each
+    C becomes ``floor(S - f (S - C) + 1/2)`` with ``f = lam exp(-(d - g)^2 / 2 sigma^2)`` and S =
+    ``scale``, the exponential by a float32 polynomial for all lanes at once. A lane whose rounding
+    could differ from the exact formula's (float64 ``exp``, :data:`GSM_GUARD`) is left as it was,
+    and its bit is set in the returned mask, for the caller to compute exactly. Lanes from
+    ``count`` on are neither read nor written."""
+    if not _is_c_array(out, types.int16):
+        return None
+    sig = types.int64(out, types.intp, types.int64, types.float32, types.float32, types.float32, types.intp,
+                      types.int64)
+
+    def codegen(context, builder, signature, args):
+        out_v, at_v, d0_v, g_v, lam_v, sigma_v, count_v, scale_v = args
+        n = LANES
+        f32, f64, i32, i64 = ir.FloatType(), ir.DoubleType(), _I32, ir.IntType(64)
+        v16, v32f, v64f, v32i, v64i = _vec(n), ir.VectorType(f32, n), ir.VectorType(f64, n), ir.VectorType(i32, n), \
+            ir.VectorType(i64, n)
+
+        def splat(x, vty):
+            v = builder.insert_element(ir.Constant(vty, None), x, ir.Constant(i32, 0))
+            return builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(i32, n), [0] * n))
+
+        def const(vty, x):
+            return ir.Constant(vty, [x] * n)
+
+        lanes = ir.Constant(v64i, list(range(n)))
+        mask = builder.icmp_signed("<", lanes, splat(builder.sext(count_v, i64) if count_v.type != i64 else count_v,
+                                                     v64i))
+        ptr = _pointer(context, builder, signature.args[0], out_v, at_v, v16)
+        c16 = _vcall(builder, f"llvm.masked.load.v{n}i16.p0", v16, ptr, ir.Constant(i32, 2), mask,
+                     ir.Constant(v16, [0] * n))
+        # x = -(d - g)^2 / (2 sigma sigma) in float64, as the exact formula has it.
+        d = builder.sitofp(builder.add(splat(d0_v, v64i), lanes), v64f)
+        t = builder.fsub(d, splat(builder.fpext(g_v, f64), v64f))
+        s64 = builder.fpext(sigma_v, f64)
+        den = builder.fmul(builder.fmul(ir.Constant(f64, 2.0), s64), s64)
+        x = builder.fdiv(builder.fneg(builder.fmul(t, t)), splat(den, v64f))
+        # exp(x) = 2^k exp(r), r = x - k ln 2 in [-ln2 / 2, ln2 / 2]; below x = -80 (2^k no longer a
+        # normal float32) the Gaussian is < 2e-35 and moves no cost, as exp(-80) does not either.
+        x = builder.select(builder.fcmp_ordered("<", x, const(v64f, -80.0)), const(v64f, -80.0), x)
+        k = _vcall(builder, f"llvm.floor.v{n}f64", v64f, builder.fadd(builder.fmul(x, const(v64f, 1.4426950408889634)),
+                                                                      const(v64f, 0.5)))
+        r = builder.fsub(builder.fsub(x, builder.fmul(k, const(v64f, 0.693145751953125))),
+                         builder.fmul(k, const(v64f, 1.4286068203094173e-06)))
+        r = builder.fptrunc(r, v32f)
+        p = const(v32f, 1.0 / 5040)
+        for c in (1.0 / 720, 1.0 / 120, 1.0 / 24, 1.0 / 6, 0.5, 1.0, 1.0):
+            p = builder.fadd(builder.fmul(p, r), const(v32f, c))
+        two_k = builder.bitcast(builder.shl(builder.add(builder.fptosi(k, v32i), const(v32i, 127)), const(v32i, 23)),
+                                v32f)
+        f = builder.fmul(splat(lam_v, v32f), builder.fmul(p, two_k))
+        # C' = floor(S - f (S - C) + 1/2), each step rounded to float32 as the exact formula does.
+        s32 = builder.trunc(scale_v, i32)
+        score = builder.sitofp(builder.sub(splat(s32, v32i), builder.sext(c16, v32i)), v32f)
+        y = builder.fadd(builder.fsub(builder.sitofp(splat(s32, v32i), v32f), builder.fmul(f, score)),
+                         const(v32f, 0.5))
+        fl = _vcall(builder, f"llvm.floor.v{n}f32", v32f, y)
+        frac = builder.fsub(y, fl)
+        near = builder.or_(builder.fcmp_ordered("<", frac, const(v32f, GSM_GUARD)),
+                           builder.fcmp_ordered(">", frac, const(v32f, 1 - GSM_GUARD)))
+        unsafe = builder.and_(near, mask)
+        new = builder.trunc(builder.fptosi(fl, v32i), v16)
+        keep = builder.and_(mask, builder.not_(unsafe))
+        _vcall(builder, f"llvm.masked.store.v{n}i16.p0", ir.VoidType(), new, ptr, ir.Constant(i32, 2), keep)
+        bits = builder.zext(builder.bitcast(unsafe, ir.IntType(n)), i64)
+        return bits
+
+    return sig, codegen
