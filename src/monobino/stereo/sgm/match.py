@@ -138,4 +138,5 @@ def _match(left, right, nd, hints, config, lo):
         _band_costs(cl, cr, hints, lo, nd, half, br, mult, lam, sigma, cost, 4 * nb.get_num_threads())
         return _select(_band_sweeps(cost, lo, left, p1, p2, edge), lo, nd, uniqueness, lr, border)
     cost = _full_costs(cl, cr, hints, nd, half, br, mult, lam, sigma, 4 * nb.get_num_threads())
-    return _select(_full_sweeps(cost, left, p1, p2, edge), np.zeros(left.shape, np.int32), nd, uniqueness, lr, border)
+    return _select(_full_sweeps(cost, left, p1, p2, edge), np.zeros(left.shape, np.int32), nd, uniqueness, lr, border,
+                   True)
