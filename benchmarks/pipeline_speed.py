@@ -6,10 +6,11 @@ read from disk, a :class:`~monobino.pipeline.DepthStream` processes it, and the 
 written, frame after frame; the first frame (compilation, caches, model load) is left out of the
 means. Peak memory is the process's maximum resident set. It prints the CPU model and, per preset,
 the default's processing time as a multiple of ``sgbm+fill``'s in the same run (absolute times differ
-up to 2× between machines of one kind). Last line: ``default_fps_full=<x> default_fps_half=<y>
+up to 2× between machines of one kind; ``--rounds N`` runs every method N times, interleaved, and
+reports medians, so that the ratio compares runs made side by side). Last line: ``default_fps_full=<x> default_fps_half=<y>
 with_files_fps_full=… with_files_fps_half=… default_vs_sgbm_full=<r> default_vs_sgbm_half=<r>``.
 
-    .venv/bin/python benchmarks/pipeline_speed.py [--frames 4] [--methods ...]
+    .venv/bin/python benchmarks/pipeline_speed.py [--frames 4] [--rounds 1] [--methods ...]
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -60,6 +62,9 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=4, help="frames per (preset, method); the first is left out")
     ap.add_argument("--methods", nargs="+", default=None, help="default: every classical method and the default network")
     ap.add_argument("--presets", nargs="+", default=["half", "full"])
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="run every method this many times, interleaved, and report each stage's median over the "
+                         "rounds (the ratios then compare runs made side by side, not minutes apart)")
     ap.add_argument("--child", nargs=3, metavar=("CAPTURE", "METHOD", "FRAMES"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
@@ -84,14 +89,23 @@ def main() -> None:
             rig = preset(name)
             folder = Path(tmp) / name
             write_capture(simulate_capture(rig, 7, SimConfig(scene=SceneConfig(textured_fraction=0.0))), folder)
+            runs: dict[str, list[dict]] = {method: [] for method in methods}
+            for _ in range(max(1, args.rounds)):
+                for method in methods:
+                    out = subprocess.run([sys.executable, __file__, "--child", str(folder), method, str(args.frames)],
+                                         capture_output=True, text=True)
+                    if out.returncode != 0:
+                        runs[method] = [{"failed": out.stderr.strip().splitlines()[-1]}]
+                        continue
+                    if "failed" not in (runs[method] or [{}])[0]:
+                        runs[method].append(json.loads(out.stdout.strip().splitlines()[-1]))
             for method in methods:
-                out = subprocess.run([sys.executable, __file__, "--child", str(folder), method, str(args.frames)],
-                                     capture_output=True, text=True)
-                if out.returncode != 0:
-                    print(f"| {name} | {method} | failed: {out.stderr.strip().splitlines()[-1]} |")
+                if "failed" in runs[method][0]:
+                    print(f"| {name} | {method} | failed: {runs[method][0]['failed']} |")
                     continue
-                rec = json.loads(out.stdout.strip().splitlines()[-1])
-                m = rec["mean"]
+                rec = runs[method][0]
+                m = {k: statistics.median(r["mean"][k] for r in runs[method]) for k in rec["mean"]}
+                rec = {**rec, "peak_mb": max(r["peak_mb"] for r in runs[method])}
                 w, h = rig.image_size
                 stages = " | ".join(f"{m.get(s, 0.0):.3f}" for s in STAGES)
                 print(f"| {w}x{h} | {method} | {stages} | {m['process']:.3f} | {1 / m['process']:.2f} | "
@@ -99,7 +113,8 @@ def main() -> None:
                 per_frame[name, method] = m["process"]
                 if method == DEFAULT_METHOD:
                     fps[name] = (1 / m["process"], 1 / m["frame"])
-    print(f"default method: {DEFAULT_METHOD}; stage times in seconds, means over frames 2..{args.frames}; "
+    rounds = f", medians over {args.rounds} interleaved rounds" if args.rounds > 1 else ""
+    print(f"default method: {DEFAULT_METHOD}; stage times in seconds, means over frames 2..{args.frames}{rounds}; "
           f"{rec['threads']} threads")
     print("processing: DepthStream.process, a camera loop's frame (images in memory, depth out); with files: "
           "the capture read from disk and the whole result folder written, as `monobino run DIR` does")
