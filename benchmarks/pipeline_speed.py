@@ -6,8 +6,8 @@ read from disk, a :class:`~monobino.pipeline.DepthStream` processes it, and the 
 written, frame after frame; the first frame (compilation, caches, model load) is left out of the
 means. Peak memory is the process's maximum resident set. It prints the CPU model and, per preset,
 the default's processing time as a multiple of ``sgbm+fill``'s in the same run (absolute times differ
-up to 2× between machines of one kind; ``--rounds N`` runs every method N times, interleaved, and
-reports medians, so that the ratio compares runs made side by side). Last line: ``default_fps_full=<x> default_fps_half=<y>
+up to 2× between machines of one kind; ``--rounds N`` runs every method N times, interleaved, each round
+in a rotated order, and reports medians, so that the ratio compares runs made side by side). Last line: ``default_fps_full=<x> default_fps_half=<y>
 with_files_fps_full=… with_files_fps_half=… default_vs_sgbm_full=<r> default_vs_sgbm_half=<r>``.
 
     .venv/bin/python benchmarks/pipeline_speed.py [--frames 4] [--rounds 1] [--methods ...]
@@ -90,8 +90,10 @@ def main() -> None:
             folder = Path(tmp) / name
             write_capture(simulate_capture(rig, 7, SimConfig(scene=SceneConfig(textured_fraction=0.0))), folder)
             runs: dict[str, list[dict]] = {method: [] for method in methods}
-            for _ in range(max(1, args.rounds)):
-                for method in methods:
+            for r in range(max(1, args.rounds)):
+                # Each round starts one method further on, so that no method always follows the
+                # network (whose bf16 layers leave the CPU slower for a while) or the capture's writing.
+                for method in methods[r % len(methods):] + methods[:r % len(methods)]:
                     out = subprocess.run([sys.executable, __file__, "--child", str(folder), method, str(args.frames)],
                                          capture_output=True, text=True)
                     if out.returncode != 0:
