@@ -6,9 +6,10 @@ read from disk, a :class:`~monobino.pipeline.DepthStream` processes it, and the 
 written, frame after frame; the first frame (compilation, caches, model load) is left out of the
 means. Peak memory is the process's maximum resident set. It prints the CPU model and, per preset,
 the default's processing time as a multiple of ``sgbm+fill``'s in the same run (absolute times differ
-up to 2× between machines of one kind; ``--rounds N`` runs every method N times, interleaved, each round
-in a rotated order, and reports medians, so that the ratio compares runs made side by side). Last line: ``default_fps_full=<x> default_fps_half=<y>
-with_files_fps_full=… with_files_fps_half=… default_vs_sgbm_full=<r> default_vs_sgbm_half=<r>``.
+up to 2× between machines of one kind; ``--rounds N`` runs every method N times, interleaved, each
+round in a rotated order, and reports medians, so that the ratio compares runs made side by side).
+Last line: ``default_fps_full=<x> default_fps_half=<y> with_files_fps_full=… with_files_fps_half=…
+default_vs_sgbm_full=<r> default_vs_sgbm_half=<r>``.
 
     .venv/bin/python benchmarks/pipeline_speed.py [--frames 4] [--rounds 1] [--methods ...]
 """
@@ -94,12 +95,13 @@ def main() -> None:
                 # Each round starts one method further on, so that no method always follows the
                 # network (whose bf16 layers leave the CPU slower for a while) or the capture's writing.
                 for method in methods[r % len(methods):] + methods[:r % len(methods)]:
+                    if runs[method] and "failed" in runs[method][0]:
+                        continue  # failed once: not run again
                     out = subprocess.run([sys.executable, __file__, "--child", str(folder), method, str(args.frames)],
                                          capture_output=True, text=True)
                     if out.returncode != 0:
                         runs[method] = [{"failed": out.stderr.strip().splitlines()[-1]}]
-                        continue
-                    if "failed" not in (runs[method] or [{}])[0]:
+                    else:
                         runs[method].append(json.loads(out.stdout.strip().splitlines()[-1]))
             for method in methods:
                 if "failed" in runs[method][0]:

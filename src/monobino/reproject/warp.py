@@ -9,10 +9,8 @@ import numba as nb
 import numpy as np
 
 from monobino.cache import BoundedCache
-
 from monobino.rig import Rig
 from monobino.rig.camera import PinholeCamera
-
 
 CRACK_TOL = 0.02
 """Relative depth agreement of a crack's two sides (and twice this: an occluder's margin)."""
@@ -136,6 +134,7 @@ def _splat_points(points: np.ndarray, camera: PinholeCamera, K: np.ndarray | Non
 
 
 _WARPS: BoundedCache[tuple] = BoundedCache(8)
+"""Per-rig rays for the splat and the look-up, by the numbers that make them (:func:`_key`)."""
 
 
 def _key(*arrays) -> bytes:

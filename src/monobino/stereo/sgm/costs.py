@@ -45,10 +45,11 @@ COST_SCALE = 300
 
 
 # Coarse to fine: at the fine level each pixel searches its own band lo[y, x] .. lo[y, x] + K - 1 of
-# absolute disparities (K = BAND), around twice the coarse level's answer. The costs
-# and the path recurrence are those above; a path step compares the disparities that the two
-# neighbours' bands share, and a disparity outside the previous pixel's band is reachable only by
-# the large step (min + P2). With one band covering the whole range this is the full matcher, exactly.
+# absolute disparities (K = BAND), around twice the coarse level's answer. The costs are those of
+# the whole range (monobino.stereo.sgm.paths has the path recurrence); a path step compares the
+# disparities that the two neighbours' bands share, and a disparity outside the previous pixel's
+# band is reachable only by the large step (min + P2). With one band covering the whole range this
+# is the full matcher, exactly.
 _OUT_OF_BAND = np.int16(20000)  # + P1 still fits int16
 BAND = LANES
 """Disparities searched per pixel at the fine level: one vector (:mod:`monobino.stereo.sgm.simd`)."""
@@ -195,9 +196,10 @@ def _full_costs(cl, cr, hints, nd, half, br, mult, lam, sigma, chunks):
     """(H, W, D') int16 cost volume of the whole range, padded with :data:`_OUT_OF_BAND` to D', a
     multiple of :data:`monobino.stereo.sgm.simd.WIDE` (:func:`monobino.stereo.sgm.paths._full_paths`):
     the census costs summed over the block (replicated borders), in COST_SCALE units
-    (``round(block sum * mult / 2^16)``), GSM-modulated where a pixel has a hint. The image is cut into ``chunks`` bands of rows, matched in parallel;
-    within a band each row's Hamming counts are computed once (a ring of the block's rows), the
-    block's column sums slide down the rows and its box slides along each row."""
+    (``round(block sum * mult / 2^16)``), GSM-modulated where a pixel has a hint. The image is cut
+    into ``chunks`` bands of rows, matched in parallel; within a band each row's Hamming counts are
+    computed once (a ring of the block's rows), the block's column sums slide down the rows and its
+    box slides along each row."""
     h, w = cl.shape
     cost = np.empty((h, w, (nd + WIDE - 1) // WIDE * WIDE), np.int16)
     cost[:, :, nd:] = _OUT_OF_BAND

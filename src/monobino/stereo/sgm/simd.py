@@ -1,4 +1,5 @@
-"""Explicit SIMD for guided SGM's kernels, as numba intrinsics that emit LLVM vector code.
+"""Explicit SIMD for guided SGM's kernels, as numba intrinsics that emit LLVM vector code: the path
+step and the sum of a pixel's paths, the census Hamming counts and GSM's Gaussian weighting.
 
 Numba's own loops over a pixel's disparities vectorise badly here: over a band of 8 the compiler
 cannot prove that the path buffer it reads and the one it writes do not overlap (and a loop of 8
@@ -54,9 +55,16 @@ def _hmin(builder, v):
     return builder.extract_element(v, ir.Constant(_I32, 0))
 
 
-def _splat(builder, x, n):
-    v = builder.insert_element(ir.Constant(_vec(n), None), x, ir.Constant(_I32, 0))
-    return builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(_I32, n), [0] * n))
+def _splat(builder, x, vty):
+    """``x`` in every lane of a ``vty`` vector."""
+    v = builder.insert_element(ir.Constant(vty, None), x, ir.Constant(_I32, 0))
+    return builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(_I32, vty.count), [0] * vty.count))
+
+
+def _vcall(builder, name, vty, *args):
+    """A call of the LLVM intrinsic ``name`` returning ``vty``."""
+    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(vty, [a.type for a in args]), name)
+    return builder.call(fn, list(args))
 
 
 def _is_c_array(t, dtype):
@@ -102,10 +110,10 @@ def _path_intrinsics(n: int):
             one = ir.Constant(prev_at.type, 1)
             below, same, above = (_load(builder, _pointer(context, builder, bty, buf_v, at, vty))
                                   for at in (builder.sub(prev_at, one), prev_at, builder.add(prev_at, one)))
-            near = builder.add(_smin(builder, below, above), _splat(builder, p1_v, n))
+            near = builder.add(_smin(builder, below, above), _splat(builder, p1_v, vty))
             c = _load(builder, _pointer(context, builder, cty, cost_v, cost_at, vty))
-            best = _smin(builder, _smin(builder, same, near), _splat(builder, far_v, n))
-            v = builder.sub(builder.add(c, best), _splat(builder, m_v, n))
+            best = _smin(builder, _smin(builder, same, near), _splat(builder, far_v, vty))
+            v = builder.sub(builder.add(c, best), _splat(builder, m_v, vty))
             builder.store(v, _pointer(context, builder, bty, buf_v, dst_at, vty), align=2)
             return context.get_dummy_value()
 
@@ -167,14 +175,10 @@ def popcount(typingctx, x):
 
 def _hamming(context, builder, code, crty, cr, cr_at):
     """<LANES x i64> popcount(code ^ cr[cr_at + LANES - 1 - k]) for k = 0 .. LANES - 1."""
-    i64x, i32x = ir.VectorType(ir.IntType(64), LANES), ir.VectorType(ir.IntType(32), LANES)
-    data = context.make_array(crty)(context, builder, value=cr).data
-    codes = builder.load(builder.bitcast(builder.gep(data, [cr_at]), i64x.as_pointer()), align=8)
+    i64x, i32x = ir.VectorType(ir.IntType(64), LANES), ir.VectorType(_I32, LANES)
+    codes = builder.load(_pointer(context, builder, crty, cr, cr_at, i64x), align=8)
     codes = builder.shuffle_vector(codes, codes, ir.Constant(i32x, list(range(LANES - 1, -1, -1))))
-    v = builder.insert_element(ir.Constant(i64x, None), code, ir.Constant(ir.IntType(32), 0))
-    splat = builder.shuffle_vector(v, v, ir.Constant(i32x, [0] * LANES))
-    ctpop = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i64x, [i64x]), f"llvm.ctpop.v{LANES}i64")
-    return builder.call(ctpop, [builder.xor(codes, splat)])
+    return _vcall(builder, f"llvm.ctpop.v{LANES}i64", i64x, builder.xor(codes, _splat(builder, code, i64x)))
 
 
 @intrinsic
@@ -189,10 +193,9 @@ def hamming_add(typingctx, code, cr, cr_at, acc, acc_at, negate):
 
     def codegen(context, builder, signature, args):
         code_v, cr_v, cr_at, acc_v, acc_at, negate_v = args
-        i32x = ir.VectorType(ir.IntType(32), LANES)
+        i32x = ir.VectorType(_I32, LANES)
         bits = builder.trunc(_hamming(context, builder, code_v, signature.args[1], cr_v, cr_at), i32x)
-        data = context.make_array(signature.args[3])(context, builder, value=acc_v).data
-        ptr = builder.bitcast(builder.gep(data, [acc_at]), i32x.as_pointer())
+        ptr = _pointer(context, builder, signature.args[3], acc_v, acc_at, i32x)
         old = builder.load(ptr, align=4)
         builder.store(builder.select(negate_v, builder.sub(old, bits), builder.add(old, bits)), ptr, align=4)
         return context.get_dummy_value()
@@ -224,11 +227,6 @@ less than 4e-3 (301 × 14.6 × 5e-7 plus three float32 roundings); a lane whose 
 than this from an integer rounds as the exact formula does."""
 
 
-def _vcall(builder, name, vty, *args):
-    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(vty, [a.type for a in args]), name)
-    return builder.call(fn, list(args))
-
-
 @intrinsic
 def gsm_lanes(typingctx, out, at, d0, g, lam, sigma, count, scale):
     """GSM on ``count`` (1 .. LANES) int16 costs ``out[at ..]`` of disparities d0, d0 + 1, ..: each
@@ -250,15 +248,13 @@ def gsm_lanes(typingctx, out, at, d0, g, lam, sigma, count, scale):
             ir.VectorType(i64, n)
 
         def splat(x, vty):
-            v = builder.insert_element(ir.Constant(vty, None), x, ir.Constant(i32, 0))
-            return builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(i32, n), [0] * n))
+            return _splat(builder, x, vty)
 
         def const(vty, x):
             return ir.Constant(vty, [x] * n)
 
         lanes = ir.Constant(v64i, list(range(n)))
-        mask = builder.icmp_signed("<", lanes, splat(builder.sext(count_v, i64) if count_v.type != i64 else count_v,
-                                                     v64i))
+        mask = builder.icmp_signed("<", lanes, splat(count_v, v64i))
         ptr = _pointer(context, builder, signature.args[0], out_v, at_v, v16)
         c16 = _vcall(builder, f"llvm.masked.load.v{n}i16.p0", v16, ptr, ir.Constant(i32, 2), mask,
                      ir.Constant(v16, [0] * n))
