@@ -2,6 +2,7 @@
 
 import csv
 import dataclasses
+import itertools
 import os
 import subprocess
 import sys
@@ -186,17 +187,49 @@ def test_ddp_with_two_cpu_processes(tiny_capture_dir, tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert read_checkpoint(tmp_path / "ddp" / "checkpoint.pt")["step"] == 6
     assert [r["step"] for r in _log(tmp_path / "ddp" / "log.csv")] == ["3", "6"]
-    # A time limit stops every process at the same step (one would otherwise wait for the other).
-    cmd[cmd.index("--steps") + 1] = "12"
-    proc = subprocess.run(cmd + ["--max-minutes", "1e-6"], capture_output=True, text=True, timeout=300, env=env)
+    # Extended with --steps, both ranks resume from the checkpoint.
+    cmd[cmd.index("--steps") + 1] = "9"
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert read_checkpoint(tmp_path / "ddp" / "checkpoint.pt")["step"] == 7
+    assert read_checkpoint(tmp_path / "ddp" / "checkpoint.pt")["step"] == 9
+    assert [r["step"] for r in _log(tmp_path / "ddp" / "log.csv")] == ["3", "6", "9"]
     # The exported model is the checkpoint's network at that step, weight for weight.
     exported, ckpt = read_checkpoint(tmp_path / "ddp" / "model.pt"), read_checkpoint(tmp_path / "ddp" / "checkpoint.pt")
-    assert exported["steps"] == 7 and exported["state_dict"].keys() == ckpt["state_dict"].keys()
+    assert exported["steps"] == 9 and exported["state_dict"].keys() == ckpt["state_dict"].keys()
     got = exported["state_dict"]  # stored as float16 (export_half): the checkpoint's weights rounded alike
     assert all(torch.equal(got[k], v.to(got[k].dtype)) for k, v in ckpt["state_dict"].items())
     assert load_model(tmp_path / "ddp" / "model.pt").config == ckpt["config"]
+
+
+def _ddp_time_limit(rank: int, world: int, store: str, data: str, out: str) -> None:
+    import datetime
+
+    import torch.distributed as dist
+
+    from monobino.training import trainer
+
+    # Rank 0's clock runs 10 s a reading (past the one-minute limit at its third step), rank 1's stands
+    # still: rank 1 must stop with rank 0 all the same, or its next step would wait for rank 0 forever.
+    readings = itertools.count(0, 10 if rank == 0 else 0)
+    trainer._clock = lambda: float(next(readings))
+    os.environ.update(RANK=str(rank), LOCAL_RANK=str(rank), WORLD_SIZE=str(world))
+    dist.init_process_group("gloo", init_method=f"file://{store}", rank=rank, world_size=world,
+                            timeout=datetime.timedelta(seconds=60))
+    cfg = dataclasses.replace(TRAIN_PRESETS["raft-tiny"], out=Path(out), data=(data,), steps=12, log_every=1,
+                              augment=STILL, threads=1, device="cpu", max_minutes=1.0)
+    train(cfg, progress=False)
+    assert not dist.is_initialized()  # train released the process group it was handed
+
+
+@pytest.mark.slow
+def test_a_time_limit_stops_every_ddp_rank_at_the_same_step(tiny_capture_dir, tmp_path):
+    import torch.multiprocessing as mp
+
+    mp.spawn(_ddp_time_limit, args=(2, str(tmp_path / "store"), str(tiny_capture_dir.parent), str(tmp_path / "run")),
+             nprocs=2, join=True)
+    assert read_checkpoint(tmp_path / "run" / "checkpoint.pt")["step"] == 3
+    assert read_checkpoint(tmp_path / "run" / "model.pt")["steps"] == 3
+    assert [r["step"] for r in _log(tmp_path / "run" / "log.csv")] == ["1", "2", "3"]
 
 
 def _ddp_gradients(rank: int, world: int, store: str, out: str) -> None:

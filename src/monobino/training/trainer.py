@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import gc
 import io
 import os
 import time
@@ -175,61 +176,92 @@ def train_step(state: TrainState, cfg: TrainConfig, batch: dict[str, torch.Tenso
     return {"loss": float(loss.detach()), **metrics}
 
 
+def _clock() -> float:
+    """Seconds of a monotonic clock: the time limit's (a test gives each rank its own)."""
+    return time.monotonic()
+
+
+def _shutdown(state: TrainState | None, loader, world: int, clean: bool) -> None:
+    """Release what a run holds, in the order that lets every rank end alike: the data workers, the
+    DDP wrapper (its reducer uses the process group), the guided-SGM threads; then, after a barrier
+    on a clean end, the process group. On a failure there is no barrier: the other ranks may never
+    reach it (they stop at their next collective, which fails once this process group is gone)."""
+    # A multi-process loader's iterator joins its workers now, not in a finaliser at interpreter exit.
+    shutdown = getattr(loader, "_shutdown_workers", None)
+    if shutdown is not None:
+        shutdown()
+    if state is not None:
+        state.ddp = state.model
+    gc.collect()  # the DDP wrapper is freed here, while its process group still exists
+    from monobino.stereo.sgm.paths import stop_path_threads
+
+    stop_path_threads()
+    if world > 1 and dist.is_initialized():
+        if clean:
+            dist.barrier()
+        dist.destroy_process_group()
+
+
 def train(cfg: TrainConfig, progress: bool = True) -> Path:
     """Train (or resume) a network as ``cfg`` says; returns the exported ``model.pt``.
 
     Launch under ``torchrun --nproc_per_node N`` for data-parallel training: each process takes
     ``batch_size`` pairs per step from its own seeded stream, gradients are averaged (NCCL on GPUs,
-    gloo on CPUs) and rank 0 writes the checkpoint and logs.
+    gloo on CPUs) and rank 0 writes the checkpoint and logs. Every rank releases its data workers,
+    its DDP wrapper and its process group before it returns or raises (:func:`_shutdown`).
     """
     rank, world, device = _setup(cfg)
     out = Path(cfg.out)
     ckpt_path, log_path = out / "checkpoint.pt", out / "log.csv"
-    if rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / "config.txt", repr(cfg) + "\n")
-    state = _build(cfg, device)
-    if ckpt_path.exists():
-        _resume(state, cfg, ckpt_path)
-    elif cfg.init_weights is not None:
-        _init_from(state, cfg)
-    if world > 1:
-        state.ddp = DistributedDataParallel(state.model)
-    loader = _data(cfg, rank, state.step)
+    state = loader = bar = None
+    clean = False
+    try:
+        if rank == 0:
+            out.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(out / "config.txt", repr(cfg) + "\n")
+        state = _build(cfg, device)
+        if ckpt_path.exists():
+            _resume(state, cfg, ckpt_path)
+        elif cfg.init_weights is not None:
+            _init_from(state, cfg)
+        if world > 1:
+            state.ddp = DistributedDataParallel(state.model)
+        loader = _data(cfg, rank, state.step)
 
-    rows = _read_log(log_path, state.step) if rank == 0 else []
-    bar = tqdm(total=cfg.steps, initial=state.step, desc="train", unit="step", disable=not progress or rank != 0)
-    acc: dict[str, list[float]] = {"loss": [], "epe": [], "bad_2": []}
-    t0 = time.time()
-    state.model.train()
-    while state.step < cfg.steps:
-        batch = {k: v.to(device, non_blocking=True) for k, v in next(loader).items()}
-        for k, v in train_step(state, cfg, batch).items():
-            acc[k].append(v)
-        bar.update(1)
-        seconds = state.seconds_before + time.time() - t0
-        out_of_time = cfg.max_minutes > 0 and time.time() - t0 >= 60 * cfg.max_minutes
-        if cfg.max_minutes > 0 and world > 1:  # every process stops at the same step
-            flag = torch.tensor([float(out_of_time)], device=device)
-            dist.all_reduce(flag, op=dist.ReduceOp.MAX)
-            out_of_time = bool(flag.item())
-        last = state.step == cfg.steps or out_of_time
-        if rank == 0 and (state.step % cfg.log_every == 0 or last):
-            row = {"step": state.step, **{k: f"{np.nanmean(v):.4f}" for k, v in acc.items()},
-                   "lr": f"{state.scheduler.get_last_lr()[0]:.3e}", "seconds": f"{seconds:.1f}"}
-            rows.append(row)
-            _write_log(log_path, rows)
-            bar.set_postfix(loss=row["loss"], epe=row["epe"])
-            acc = {k: [] for k in acc}
-        if rank == 0 and (state.step % cfg.checkpoint_every == 0 or last):
-            _save_checkpoint(state, cfg, ckpt_path, seconds)
-        if out_of_time:
-            break
-    bar.close()
-    final = out / "model.pt"
-    if rank == 0:
-        _export(state, cfg, final)
-    if world > 1:
-        dist.barrier()
-        dist.destroy_process_group()
-    return final
+        rows = _read_log(log_path, state.step) if rank == 0 else []
+        bar = tqdm(total=cfg.steps, initial=state.step, desc="train", unit="step", disable=not progress or rank != 0)
+        acc: dict[str, list[float]] = {"loss": [], "epe": [], "bad_2": []}
+        t0 = _clock()
+        state.model.train()
+        while state.step < cfg.steps:
+            batch = {k: v.to(device, non_blocking=True) for k, v in next(loader).items()}
+            for k, v in train_step(state, cfg, batch).items():
+                acc[k].append(v)
+            bar.update(1)
+            seconds = state.seconds_before + _clock() - t0
+            out_of_time = cfg.max_minutes > 0 and _clock() - t0 >= 60 * cfg.max_minutes
+            if cfg.max_minutes > 0 and world > 1:  # every process stops at the same step
+                flag = torch.tensor([float(out_of_time)], device=device)
+                dist.all_reduce(flag, op=dist.ReduceOp.MAX)
+                out_of_time = bool(flag.item())
+            last = state.step == cfg.steps or out_of_time
+            if rank == 0 and (state.step % cfg.log_every == 0 or last):
+                row = {"step": state.step, **{k: f"{np.nanmean(v):.4f}" for k, v in acc.items()},
+                       "lr": f"{state.scheduler.get_last_lr()[0]:.3e}", "seconds": f"{seconds:.1f}"}
+                rows.append(row)
+                _write_log(log_path, rows)
+                bar.set_postfix(loss=row["loss"], epe=row["epe"])
+                acc = {k: [] for k in acc}
+            if rank == 0 and (state.step % cfg.checkpoint_every == 0 or last):
+                _save_checkpoint(state, cfg, ckpt_path, seconds)
+            if out_of_time:
+                break
+        final = out / "model.pt"
+        if rank == 0:
+            _export(state, cfg, final)
+        clean = True
+        return final
+    finally:
+        if bar is not None:
+            bar.close()
+        _shutdown(state, loader, world, clean)

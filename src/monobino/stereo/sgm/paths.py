@@ -113,6 +113,14 @@ def _both_ways(kernel, down_args, up_args):
         f.result()
 
 
+def stop_path_threads() -> None:
+    """Join :data:`_POOL`'s threads (a process that is about to end, e.g. a training rank); the next
+    guided SGM call starts them again."""
+    for pool in _POOL.values():
+        pool.shutdown(wait=True)
+    _POOL.clear()
+
+
 def _band_sweeps(cost, lo, grey, p1, p2, edge_scale):
     """(H, W, K) int16 sum of the 8 paths at the fine level: the four that run down in one thread,
     the four that run up in another."""
