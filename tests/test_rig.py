@@ -1,3 +1,5 @@
+import re
+
 import numpy as np
 import pytest
 import yaml
@@ -67,6 +69,90 @@ def test_malformed_and_missing_files(tmp_path):
         load_rig(p)
     with pytest.raises(MonobinoError, match="not found"):
         load_rig(tmp_path / "nope.yaml")
+
+
+def _rig_text_with(field: str, spelling: str) -> str:
+    """The template's rig as YAML text with ``spelling`` written verbatim as ``field`` (``rgb.dist[1]``)."""
+    d = _base()
+    d.setdefault("projector", {})
+    *path, last = _keys(field)
+    node = d
+    for key in path:
+        node = node[int(key)] if isinstance(node, list) else node[key]
+    node[int(last) if isinstance(node, list) else last] = "@@"
+    return yaml.safe_dump(d, sort_keys=False).replace("'@@'", spelling)
+
+
+def _keys(field: str) -> list[str]:
+    return re.findall(r"[^.\[\]]+", field)
+
+
+def _field(d: dict, field: str):
+    for key in _keys(field):
+        d = d[int(key)] if isinstance(d, list) else d[key]
+    return d
+
+
+@pytest.mark.parametrize(
+    "field, spelling, value",
+    [
+        ("rgb.dist[0]", "1e-3", 1e-3),
+        ("rgb.dist[1]", "-2.5E-4", -2.5e-4),
+        ("projector.n_dots", "1E5", 100000),
+        ("rgb.cx", ".5", 0.5),
+        ("rgb.cx", "-2.", -2.0),
+        ("rgb.fx", "+1.5e+3", 1500.0),
+        ("ir.fy", "1.0e3", 1000.0),
+        ("projector.power", "6.02E23", 6.02e23),
+        ("reference_distance_m", "8e-1", 0.8),
+        ("T_ir_from_rgb[0][3]", "-9.414e-2", -0.09414),
+    ],
+)
+def test_numbers_in_yaml_1_2_spelling_load_as_floats(field, spelling, value, tmp_path):
+    # PyYAML's safe loader (YAML 1.1) reads 1e-3 and 6.02E23 as strings; a rig file reads them as YAML 1.2 does.
+    p = tmp_path / "rig.yaml"
+    p.write_text(_rig_text_with(field, spelling))
+    assert spelling in p.read_text()
+    rig = load_rig(p)
+    assert _field(rig_to_dict(rig), field) == pytest.approx(value, rel=1e-12)
+    save_rig(rig, tmp_path / "again.yaml")
+    assert rig_to_dict(load_rig(tmp_path / "again.yaml")) == rig_to_dict(rig)
+
+
+def test_integers_stay_integers_and_floats_need_a_dot_or_an_exponent(tmp_path):
+    from monobino.rig.rigfile import load_yaml
+
+    p = tmp_path / "numbers.yaml"
+    p.write_text("a: 10\nb: -3\nc: 1e3\nd: 10.\ne: 0x1f\nf: 1_000\ng: .5E-1\nh: 1e\ni: e5\nj: true\n")
+    got = load_yaml(p)
+    assert got == {"a": 10, "b": -3, "c": 1000.0, "d": 10.0, "e": 31, "f": 1000, "g": 0.05, "h": "1e", "i": "e5",
+                   "j": True}
+    assert [type(got[k]) for k in "abcdef"] == [int, int, float, float, int, int]
+
+
+@pytest.mark.parametrize("spelling", [".nan", ".NaN", "nan", ".inf", "-.inf", "+.Inf", "inf", "1e999"])
+@pytest.mark.parametrize("field", ["rgb.fx", "ir.dist[2]", "reference_distance_m"])
+def test_nan_and_inf_are_refused_naming_the_field(field, spelling, tmp_path):
+    p = tmp_path / "rig.yaml"
+    p.write_text(_rig_text_with(field, spelling))
+    with pytest.raises(MonobinoError, match=r"(must be finite|expected a number)") as e:
+        load_rig(p)
+    assert f"{p}: field '{field}'" in str(e.value)
+
+
+@pytest.mark.parametrize("spelling", ["1e", "e5", "1e5e", "1.2.3", "1e-", "--1.0", "'1e-3'"])
+def test_numbers_that_are_not_numbers_are_refused(spelling, tmp_path):
+    p = tmp_path / "rig.yaml"
+    p.write_text(_rig_text_with("rgb.cx", spelling))
+    with pytest.raises(MonobinoError, match=rf"{p}: field 'rgb.cx': expected a number, got"):
+        load_rig(p)
+
+
+def test_a_huge_focal_length_is_a_number_out_of_range(tmp_path):
+    p = tmp_path / "rig.yaml"
+    p.write_text(_rig_text_with("rgb.fx", "1.0e12"))
+    with pytest.raises(MonobinoError, match=r"field 'rgb.fx': 1e\+12 px is outside the physical range"):
+        load_rig(p)
 
 
 def _rotated_rig(ir_left: bool = False, distortion: bool = True) -> Rig:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any
@@ -60,13 +61,24 @@ MAX_TANGENTIAL = 0.1
 
 class _RigLoader(yaml.SafeLoader):
     """YAML's safe loader without aliases: a rig (or camera) file never needs one, and a few bytes of nested
-    aliases can expand to billions of nodes."""
+    aliases can expand to billions of nodes. Floats as YAML 1.2 writes them, too: PyYAML's YAML 1.1 reads
+    ``1e-3``, ``1E5`` and ``6.02E23`` as strings (a float needs a dot and a signed exponent there)."""
 
     def compose_node(self, parent, index):
         if self.check_event(yaml.AliasEvent):
             mark = self.peek_event().start_mark
             raise yaml.composer.ComposerError(None, None, "aliases are not allowed in a rig file", mark)
         return super().compose_node(parent, index)
+
+
+# YAML 1.2's float without a dot, or with a dot and an unsigned exponent: 1e-3, 1E5, 1.0e12, -.5e3, 2.e1.
+# Integers do not match it (no dot, no exponent) and stay integers; .nan and .inf stay YAML 1.1's, which
+# the safe constructor turns into floats for _number to refuse.
+_RigLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
 
 
 def _in_range(value: float, lo: float, hi: float, where: str, unit: str = "") -> float:
@@ -294,7 +306,7 @@ def load_rig(path: str | Path) -> Rig:
 
 def load_yaml(path: str | Path, what: str = "YAML file"):
     """A small YAML file a user hands us, parsed safely: UTF-8, at most :data:`MAX_RIG_BYTES`, no
-    tags beyond YAML's own and no aliases.
+    tags beyond YAML's own and no aliases; ``1e-3`` is a float (YAML 1.2), ``12`` an integer.
 
     Raises:
         MonobinoError: the file is missing, too large, not UTF-8 or not such YAML.
