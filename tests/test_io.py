@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from monobino.errors import MonobinoError
+from monobino.errors import MonobinoError, MonobinoWarning
 from monobino.atomic import atomic_output_dir
 from monobino.io.capture import read_capture
 from monobino.io.images import read_depth_png, read_image, read_pfm, write_depth_png, write_pfm
@@ -77,3 +77,66 @@ def test_truncated_image_and_wrong_size(tmp_path, tiny_capture_dir):
         read_capture(cap)
     with pytest.raises(MonobinoError, match="file not found"):
         read_image(cap / "missing.png")
+
+
+def _copy(tiny_capture_dir, tmp_path):
+    import shutil
+
+    cap = tmp_path / "cap"
+    shutil.copytree(tiny_capture_dir, cap)
+    return cap
+
+
+def test_a_bad_ground_truth_is_a_warning_and_left_out(tmp_path, tiny_capture_dir):
+    # run needs no ground truth: a truncated or wrongly sized GT file is named and the capture read without it.
+    good = read_capture(tiny_capture_dir)
+    cap = _copy(tiny_capture_dir, tmp_path)
+    data = (cap / "gt" / "depth.png").read_bytes()
+    (cap / "gt" / "depth.png").write_bytes(data[: len(data) // 3])
+    with pytest.warns(MonobinoWarning, match=r"cap/gt/depth.png: truncated PNG.*; ground truth ignored$") as caught:
+        c = read_capture(cap)
+    assert len(caught) == 1
+    assert np.isnan(c.gt.depth_m).all() and c.gt.depth_m.shape == good.gt.depth_m.shape
+    np.testing.assert_array_equal(c.gt.disparity, good.gt.disparity)
+    np.testing.assert_array_equal(c.rgb, good.rgb)
+
+    w, h = good.rig.rgb.size
+    write_depth_png(cap / "gt" / "depth.png", np.ones((10, 12), np.float32))
+    write_pfm(cap / "gt" / "disparity.pfm", np.ones((10, 12), np.float32))
+    with pytest.warns(MonobinoWarning) as caught:
+        c = read_capture(cap)
+    assert [str(x.message) for x in caught] == [
+        f"{cap / 'gt' / name}: size 12x10 differs from the RGB camera's image_size {w}x{h}; ground truth ignored"
+        for name in ("disparity.pfm", "depth.png")]
+    assert c.gt is None
+    assert c.name == "cap" and c.ir.shape == good.ir.shape
+
+
+def test_a_bad_extra_ground_truth_file_leaves_the_rest(tmp_path, tiny_capture_dir):
+    good = read_capture(tiny_capture_dir)
+    cap = _copy(tiny_capture_dir, tmp_path)
+    w, h = good.rig.ir.size
+    (cap / "gt" / "disparity_ir.pfm").write_bytes(f"Pf\n{w} {h}\n-1\n".encode() + bytes(100))
+    with pytest.warns(MonobinoWarning, match=r"gt/disparity_ir.pfm: truncated PFM data"):
+        c = read_capture(cap)
+    assert c.gt.disparity_ir is None
+    np.testing.assert_array_equal(c.gt.disparity, good.gt.disparity)
+    np.testing.assert_array_equal(c.gt.depth_m, good.gt.depth_m)
+
+
+def test_required_ground_truth_raises_and_required_files_always_do(tmp_path, tiny_capture_dir):
+    cap = _copy(tiny_capture_dir, tmp_path)
+    data = (cap / "gt" / "depth.png").read_bytes()
+    (cap / "gt" / "depth.png").write_bytes(data[: len(data) // 3])
+    with pytest.raises(MonobinoError, match=r"gt/depth.png: truncated PNG"):
+        read_capture(cap, gt="required")
+    (cap / "gt" / "disparity.pfm").unlink()
+    with pytest.raises(MonobinoError, match=r"gt/disparity.pfm: file not found"):
+        read_capture(cap, gt="required")
+    (cap / "gt" / "depth.png").unlink()
+    assert read_capture(cap).gt is None
+    (cap / "rgb.png").unlink()
+    with pytest.raises(MonobinoError, match=r"rgb.png: file not found"):
+        read_capture(cap)
+    with pytest.raises(MonobinoError, match=r"gt: one of optional, required, got 'maybe'"):
+        read_capture(cap, gt="maybe")

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from monobino.errors import MonobinoError
+from monobino.errors import MonobinoError, MonobinoWarning
 from monobino.atomic import atomic_output_dir
 from monobino.io.images import (image_size, read_depth_png, read_image, read_pfm, write_depth_png, write_image,
                                 write_pfm)
@@ -49,8 +50,8 @@ class Capture:
     name: str = ""
 
 
-def _optional_mask(path: Path, size: tuple[int, int]) -> np.ndarray | None:
-    return read_image(path, size=size, size_of="the camera's image_size in rig.yaml") > 0.5 if path.exists() else None
+def _mask(path: Path, size: tuple[int, int], size_of: str) -> np.ndarray:
+    return read_image(path, size=size, size_of=size_of) > 0.5
 
 
 def find_captures(root: Path) -> list[Path]:
@@ -73,19 +74,35 @@ def _plausible_disparity(disp: np.ndarray, width: int) -> np.ndarray:
     return np.where(np.isfinite(disp) & (disp > 0) & (disp < width), disp, np.nan).astype(np.float32)
 
 
-def read_capture(folder: str | Path) -> Capture:
+GT_MODES = ("optional", "required")
+"""What :func:`read_capture` asks of a capture's ground truth (``gt/``): ``"optional"`` (``run``, which
+needs none): a ground-truth file that cannot be read is a warning and left out, as if absent;
+``"required"`` (evaluation, training): ``gt/disparity.pfm`` must be there and every ``gt/`` file
+readable, or the capture is refused."""
+
+
+def read_capture(folder: str | Path, gt: str = "optional") -> Capture:
     """Read a capture folder.
 
+    Args:
+        folder: the capture folder (README's "capture" layout).
+        gt: one of :data:`GT_MODES`. Under ``"optional"`` each unreadable or wrongly sized ``gt/``
+            file is reported as one :class:`~monobino.errors.MonobinoWarning` naming it (``CAPTURE/gt/depth.png:
+            truncated PNG (no end marker); ground truth ignored``) and the capture is read without it
+            (``gt`` is None when neither ``disparity.pfm`` nor ``depth.png`` is left).
+
     Raises:
-        MonobinoError: the folder or a required file is missing, an image is unreadable, or the
-            images do not all have the rig's size.
+        MonobinoError: the folder or a required file (``rig.yaml``, ``rgb.png``, ``ir.png``,
+            ``reference.png``) is missing, an image is unreadable, or the images do not all have the
+            rig's size; under ``gt="required"`` also a missing ``gt/disparity.pfm`` or any unreadable
+            ground-truth file.
     """
+    if gt not in GT_MODES:
+        raise MonobinoError(f"gt: one of {', '.join(GT_MODES)}, got {gt!r}")
     folder = Path(folder)
     if not folder.is_dir():
         raise MonobinoError(f"{folder}: capture folder does not exist")
     rig = load_rig(folder / "rig.yaml")
-    w, h = size = rig.rgb.size
-    expected = (h, w)
     # Every image's size is read from its header and checked before any is decoded: rgb.png against
     # the RGB camera, the IR images against the IR camera (each may have its own size).
     named = {"rgb.png": False, "ir.png": True, "reference.png": True, "ir_off.png": True}
@@ -101,24 +118,43 @@ def read_capture(folder: str | Path) -> Capture:
     if rgb.ndim == 2:
         rgb = np.repeat(rgb[..., None], 3, axis=2)
     ir, reference, ir_off = images["ir.png"], images["reference.png"], images.get("ir_off.png")
-    gt = None
-    gt_dir = folder / "gt"
-    if (gt_dir / "disparity.pfm").exists() or (gt_dir / "depth.png").exists():
-        of, of_ir, size_ir = "the RGB camera's image_size", "the IR camera's image_size", rig.ir.size
-        disp = read_pfm(gt_dir / "disparity.pfm", size, of) if (gt_dir / "disparity.pfm").exists() else None
-        depth = read_depth_png(gt_dir / "depth.png", size, of) if (gt_dir / "depth.png").exists() else None
-        if disp is None:
-            disp = np.full(expected, np.nan, np.float32)
-        if depth is None:
-            depth = np.full(expected, np.nan, np.float32)
-        disp = _plausible_disparity(disp, w)
-        disp_ir = read_pfm(gt_dir / "disparity_ir.pfm", size_ir, of_ir) if (gt_dir / "disparity_ir.pfm").exists() else None
-        if disp_ir is not None:
-            disp_ir = _plausible_disparity(disp_ir, w)
-        depth_ir = read_depth_png(gt_dir / "depth_ir.png", size_ir, of_ir) if (gt_dir / "depth_ir.png").exists() else None
-        gt = GroundTruth(disp, depth, disp_ir, depth_ir, _optional_mask(gt_dir / "occlusion.png", size),
-                         _optional_mask(gt_dir / "occlusion_ir.png", size_ir))
-    return Capture(rgb, ir, reference, rig, ir_off, gt, name=folder.name)
+    return Capture(rgb, ir, reference, rig, ir_off, _read_ground_truth(folder / "gt", rig, gt), name=folder.name)
+
+
+def _read_ground_truth(gt_dir: Path, rig: Rig, gt: str) -> GroundTruth | None:
+    """The ground truth in ``gt_dir`` (None: no ``disparity.pfm`` nor ``depth.png``), read as ``gt``
+    (:data:`GT_MODES`) asks."""
+    if gt == "required" and not (gt_dir / "disparity.pfm").is_file():
+        raise MonobinoError(f"{gt_dir / 'disparity.pfm'}: file not found (this needs the capture's ground truth)")
+
+    def part(name: str, reader, size: tuple[int, int], camera: str):
+        path = gt_dir / name
+        if not path.exists():
+            return None
+        try:
+            return reader(path, size, f"the {camera} camera's image_size")
+        except (MonobinoError, OSError) as e:
+            if gt == "required":
+                raise
+            what = str(e) if isinstance(e, MonobinoError) else f"{path}: cannot read ({e.strerror or e})"
+            warnings.warn(MonobinoWarning(f"{what}; ground truth ignored"), stacklevel=4)
+            return None
+
+    w = rig.rgb.width
+    disp = part("disparity.pfm", read_pfm, rig.rgb.size, "RGB")
+    depth = part("depth.png", read_depth_png, rig.rgb.size, "RGB")
+    if disp is None and depth is None:
+        return None
+    missing = np.full(rig.rgb.size[::-1], np.nan, np.float32)
+    disp = _plausible_disparity(disp, w) if disp is not None else missing
+    depth = depth if depth is not None else missing.copy()
+    disp_ir = part("disparity_ir.pfm", read_pfm, rig.ir.size, "IR")
+    if disp_ir is not None:
+        disp_ir = _plausible_disparity(disp_ir, w)
+    depth_ir = part("depth_ir.png", read_depth_png, rig.ir.size, "IR")
+    occluded = part("occlusion.png", _mask, rig.rgb.size, "RGB")
+    occluded_ir = part("occlusion_ir.png", _mask, rig.ir.size, "IR")
+    return GroundTruth(disp, depth, disp_ir, depth_ir, occluded, occluded_ir)
 
 
 def write_capture(capture: Capture, folder: str | Path) -> None:
