@@ -113,6 +113,12 @@ class StereoDataset:
         calib = self._calibration(f)
         return StereoSample(left, right, disp, calib, f.name, self._search_range(f, calib))
 
+    def inputs(self, i: int) -> list[Path]:
+        """The files :meth:`load` may read for sample ``i`` (some perhaps absent): what its results
+        depend on."""
+        f = self.files[i]
+        return [p for p in (f.left, f.right, f.disparity, *f.extra) if p is not None]
+
     def _search_range(self, f: SampleFiles, calibration: StereoCalibration | None) -> int:
         if calibration is not None and calibration.num_disparities:
             return calibration.num_disparities

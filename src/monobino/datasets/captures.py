@@ -10,6 +10,18 @@ from monobino.io.capture import find_captures, read_capture
 from monobino.rig import rectification
 
 
+CAPTURE_FILES = ("rig.yaml", "rgb.png", "ir.png", "ir_off.png", "reference.png")
+"""The files of a capture folder outside ``gt/`` that :func:`~monobino.io.capture.read_capture` reads."""
+
+
+def capture_files(folder: Path) -> list[Path]:
+    """The files reading the capture ``folder`` may read: :data:`CAPTURE_FILES` (present or not) and
+    every file in ``gt/``."""
+    folder = Path(folder)
+    gt = folder / "gt"
+    return [folder / n for n in CAPTURE_FILES] + (sorted(p for p in gt.iterdir() if p.is_file()) if gt.is_dir() else [])
+
+
 class CaptureDataset(StereoDataset):
     """Capture folders under ``root``; ``projector`` picks ``ir.png`` (on) or ``ir_off.png`` (off)."""
 
@@ -24,6 +36,9 @@ class CaptureDataset(StereoDataset):
     def _find(self, root: Path) -> list[SampleFiles]:
         return [SampleFiles(left=f / "rgb.png", right=f / "ir.png", disparity=f / "gt" / "disparity.pfm")
                 for f in find_captures(root)]
+
+    def inputs(self, i: int) -> list[Path]:
+        return capture_files(self.files[i].left.parent)
 
     def load(self, i: int) -> StereoSample:
         cap = read_capture(self.files[i].left.parent)

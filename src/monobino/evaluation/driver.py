@@ -1,9 +1,12 @@
 """One evaluation driver for capture folders and public datasets: per-sample sums cached as they are
-computed (resumable), pooled, written as ``results.json``, ``results.md`` and ``report.html``."""
+computed (resumable, keyed by the settings and the sample's input files), pooled, written as
+``results.json``, ``results.md`` and ``report.html``; a sample that cannot be computed is reported and
+skipped."""
 
 from __future__ import annotations
 
 import json
+import sys
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -11,7 +14,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from monobino.atomic import atomic_write_text
+from monobino.atomic import atomic_write_text, os_error_line
+from monobino.errors import MonobinoError
 from monobino.evaluation.tables import (CONDITIONS, DEPTH_EDGES, cached_sums, markdown_table, markdown_table1,
                                         method_key, method_label, pool_by_depth, pool_sums, pool_table1, pool_trust,
                                         trust_sections)
@@ -40,7 +44,9 @@ class EvaluationConfig:
     take it from the rig and ``pipeline.min_depth_m``."""
 
     def cache_key(self) -> dict:
-        """What the cached per-sample sums depend on (not where networks run)."""
+        """What every sample's cached sums depend on (not where networks run): the settings, each
+        method with its network file's checksum and the confidence model's (the sample's own files
+        are added per sample, :attr:`EvaluationSamples.key`)."""
         return {"methods": [method_key(m) for m in self.methods], "pipeline": repr(replace(self.pipeline, device="cpu")),
                 "table1_gt_fraction": self.table1_gt_fraction, "num_disparities": self.num_disparities,
                 "confidence": f"{zlib.crc32(CONFIDENCE_MODEL.read_bytes()):08x}"}
@@ -59,7 +65,12 @@ class EvaluationSamples:
     """One per sample: the name of its cached sums and of its rows."""
     compute: Callable[[int], dict | None]
     """The metric sums of sample ``i`` (:func:`monobino.evaluation.evaluate.evaluate_capture`,
-    :func:`monobino.evaluation.stereo_pairs.evaluate_sample`); None: it cannot be scored (skipped)."""
+    :func:`monobino.evaluation.stereo_pairs.evaluate_sample`); None: it cannot be scored (skipped,
+    not a failure). A ``ValueError`` or ``OSError`` (a ``MonobinoError`` among them) fails the sample."""
+    key: Callable[[int], dict]
+    """What sample ``i``'s sums depend on beyond the settings: the fingerprint of every file its
+    computation reads (:func:`~monobino.evaluation.tables.input_fingerprint`) and anything else of
+    its own (a seed)."""
     kind: str
     """``captures`` or ``samples``: the cache folder (``per_capture`` / ``per_sample``) and the list's
     key in ``results.json``."""
@@ -74,21 +85,45 @@ class EvaluationSamples:
     """The error map's file name under ``error_maps/`` of (sample, method label, condition)."""
 
 
+def _one_line(e: BaseException) -> str:
+    # Worded as the command line reports an error.
+    if isinstance(e, MonobinoError):
+        return str(e)
+    if isinstance(e, OSError):
+        return os_error_line(e)
+    text = " ".join(str(e).split())
+    return f"internal error ({type(e).__name__}{': ' + text[:300] if text else ''})"
+
+
 def evaluate_samples(samples: EvaluationSamples, out_dir: Path, config: EvaluationConfig, key: dict,
                      progress: bool = True) -> tuple[dict, str]:
-    """Score every sample (reusing the sums cached under ``out_dir`` with the same ``key``), pool them
-    and write ``results.json``, ``results.md`` and ``report.html`` to ``out_dir``.
+    """Score every sample (reusing the sums cached under ``out_dir`` with the same ``key`` and the
+    sample's own :attr:`EvaluationSamples.key`), pool them and write ``results.json``, ``results.md``
+    and ``report.html`` to ``out_dir``.
+
+    A sample whose computation raises a ``ValueError`` or ``OSError`` (an unreadable or inconsistent
+    input) is reported in one line on stderr (``monobino: skipping NAME: reason``), listed under
+    ``"failed"`` in ``results.json`` (``[{"name", "error"}]``) and left out of the tables; nothing is
+    cached for it, so a later run computes it again.
 
     Returns:
         the pooled metrics and the markdown text.
+
+    Raises:
+        MonobinoError: every sample failed (after the outputs, with the failures, are written).
     """
     for m in config.methods:
         check_method(m, "--methods")
     out_dir = Path(out_dir)
     per_dir = out_dir / ("per_capture" if samples.kind == "captures" else "per_sample")
-    records, names = [], []
+    records, names, failed = [], [], []
     for i, name in enumerate(tqdm(samples.names, desc="evaluate", unit=samples.kind[:-1], disable=not progress)):
-        sums = cached_sums(per_dir / f"{name}.json", key, lambda i=i: samples.compute(i))
+        try:
+            sums = cached_sums(per_dir / f"{name}.json", {**key, **samples.key(i)}, lambda i=i: samples.compute(i))
+        except (ValueError, OSError) as e:
+            failed.append({"name": name, "error": _one_line(e)})
+            tqdm.write(f"monobino: skipping {name}: {failed[-1]['error']}", file=sys.stderr)
+            continue
         if sums is not None:
             records.append(sums)
             names.append(name)
@@ -96,7 +131,11 @@ def evaluate_samples(samples: EvaluationSamples, out_dir: Path, config: Evaluati
     labels = tuple(method_label(m) for m in config.methods)
     table1 = pool_table1(records)
     trust = pool_trust(records, config.pipeline.min_confidence)
-    md = (samples.intro(len(names)) + "\n\nTable 2, all ground-truth pixels:\n\n" + markdown_table(pooled, "all", labels)
+    failures = ""
+    if failed:
+        failures = (f" {len(failed)} of {len(samples.names)} {samples.kind} failed and are left out (listed under "
+                    f"\"failed\" in results.json): {', '.join(f['name'] for f in failed)}.")
+    md = (samples.intro(len(names)) + failures + "\n\nTable 2, all ground-truth pixels:\n\n" + markdown_table(pooled, "all", labels)
           + "\n\nPixels without a hint:\n\n" + markdown_table(pooled, "no_hint", labels) + "\n"
           + trust_sections(trust, labels, config.pipeline.min_confidence))
     if table1:
@@ -104,11 +143,14 @@ def evaluate_samples(samples: EvaluationSamples, out_dir: Path, config: Evaluati
                f"{100 * config.table1_gt_fraction:g}% of the GT pixels as hints:\n\n" + markdown_table1(table1) + "\n")
     atomic_write_text(out_dir / "results.json", json.dumps(
         {samples.kind: names, "metrics": pooled, "table1": table1, "min_confidence": config.pipeline.min_confidence,
-         "trust": trust}, indent=2))
+         "trust": trust, "failed": failed}, indent=2))
     atomic_write_text(out_dir / "results.md", md)
     write_evaluation_report(
-        out_dir / "report.html", samples.title, samples.summary(len(names)), pooled, labels, CONDITIONS,
+        out_dir / "report.html", samples.title, samples.summary(len(names)) + failures, pooled, labels, CONDITIONS,
         [(n, pool_sums([r])) for n, r in zip(names, records)],
         lambda n, m, c: link_if_exists(out_dir, f"error_maps/{samples.map_name(n, m, c)}"), table1,
         pool_by_depth(records), DEPTH_EDGES, trust, config.pipeline.min_confidence, DEFAULT_METHOD)
+    if failed and not names:
+        raise MonobinoError(f"{out_dir / 'results.json'}: no {samples.kind[:-1]} could be evaluated ({len(failed)} "
+                            f"failed; the first, {failed[0]['name']}: {failed[0]['error']})")
     return pooled, md

@@ -11,10 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
+from monobino.datasets.captures import capture_files
 from monobino.errors import MonobinoError
 from monobino.evaluation.driver import EvaluationConfig, EvaluationSamples, evaluate_samples, missing_mode
 from monobino.evaluation.metrics import MetricSums
-from monobino.evaluation.tables import CONDITIONS, depth_binned_sums, method_label, subset_sums, trust_sums
+from monobino.evaluation.tables import (CONDITIONS, depth_binned_sums, input_fingerprint, method_label, subset_sums,
+                                        trust_sums)
 from monobino.io.capture import Capture, find_captures, read_capture
 from monobino.io.images import write_image
 from monobino.io.preview import error_map
@@ -88,18 +90,25 @@ def evaluate_folder(root: Path, out_dir: Path, config: EvaluationConfig = Evalua
     and error maps to ``out_dir`` (:func:`~monobino.evaluation.driver.evaluate_samples`).
 
     Resumable: each capture's sums are stored in ``out_dir/per_capture/NAME.json`` as soon as it is
-    done, and a later run with the same settings and methods reuses them.
+    done, and a later run reuses them while the settings, the methods (and their model files) and
+    the capture's files (:func:`~monobino.datasets.captures.capture_files`, by size and mtime) are
+    the same. A capture that cannot be read or scored is reported on stderr, listed under
+    ``"failed"`` in ``results.json`` and skipped.
 
     ``on_result`` is passed to :func:`evaluate_capture` (called only for captures not in the cache).
 
     Returns:
         the pooled metrics and the markdown text.
+
+    Raises:
+        MonobinoError: no capture under ``root``, or every one failed (after the outputs are written).
     """
     folders = find_captures(root)
     maps_dir = Path(out_dir) / "error_maps" if config.error_maps else None
     samples = EvaluationSamples(
         names=[f.name for f in folders],
-        compute=lambda i: evaluate_capture(read_capture(folders[i]), config, maps_dir, on_result),
+        compute=lambda i: evaluate_capture(read_capture(folders[i], gt="required"), config, maps_dir, on_result),
+        key=lambda i: {"inputs": input_fingerprint(folders[i], capture_files(folders[i]))},
         kind="captures",
         intro=lambda n: (f"Evaluated {n} captures under {root}. Disparity metrics pooled over pixels; "
                "missing predictions of dense methods count as 0 px (bad at every threshold); msl is scored on the "

@@ -9,7 +9,7 @@ import numpy as np
 
 from monobino.datasets.base import StereoDataset, StereoSample
 from monobino.evaluation.driver import EvaluationConfig, EvaluationSamples, evaluate_samples, missing_mode
-from monobino.evaluation.tables import method_label, subset_sums, trust_sums
+from monobino.evaluation.tables import input_fingerprint, method_label, subset_sums, trust_sums
 from monobino.io.images import rgb_to_grey, write_image
 from monobino.io.preview import error_map
 from monobino.pipeline import match_measured, rectified_confidence
@@ -82,19 +82,26 @@ def evaluate_sample(sample: StereoSample, config: EvaluationConfig, seed: int, m
 def evaluate_dataset(dataset: StereoDataset, out_dir: Path, config: EvaluationConfig = EvaluationConfig(),
                      seed: int = 0, progress: bool = True) -> tuple[dict, str]:
     """Evaluate every sample of ``dataset``; resumable like :func:`~monobino.evaluation.evaluate.evaluate_folder`,
-    each sample's sums stored under its path relative to the dataset root. A broken sample is skipped
-    (the reader reports it by path on stderr)."""
+    each sample's sums stored under its path relative to the dataset root and keyed by its files
+    (:meth:`~monobino.datasets.base.StereoDataset.inputs`, by size and mtime) and its seed
+    (``seed`` + its index). A broken sample is reported on stderr, listed under ``"failed"`` in
+    ``results.json`` and skipped; one without GT is skipped.
+
+    Raises:
+        MonobinoError: every sample failed (after the outputs are written).
+    """
     out_dir = Path(out_dir)
     maps_dir = out_dir / "error_maps" if config.error_maps else None
 
     def compute(i: int) -> dict | None:
-        sample = next(dataset.samples_at([i]), None)
-        if sample is None or sample.disparity is None:
+        sample = dataset.load(i)
+        if sample.disparity is None:
             return None
         return evaluate_sample(sample, config, seed + i, maps_dir=maps_dir)
 
     samples = EvaluationSamples(
         names=[f.name for f in dataset.files], compute=compute, kind="samples",
+        key=lambda i: {"inputs": input_fingerprint(dataset.root, dataset.inputs(i)), "seed": seed + i},
         intro=lambda n: (f"Evaluated {n} pairs of {dataset.kind} under {dataset.root}. Columns 'on' = modified (speckles "
                f"added to the right image; hints: {100 * config.pipeline.hint_fraction:g}% of the GT degraded like "
                "structured light, whose dense version is the 'msl' row), 'off' = the passive pair as it is. Pooled "
@@ -103,4 +110,4 @@ def evaluate_dataset(dataset: StereoDataset, out_dir: Path, config: EvaluationCo
         summary=lambda n: (f"{n} pairs; 'on' = speckle-modified right image with hints from degraded GT, 'off' = the "
                            "passive pair; pooled over pixels, missing predictions count as 0 px."),
         map_name=_map_name)
-    return evaluate_samples(samples, out_dir, config, {**config.cache_key(), "seed": seed}, progress)
+    return evaluate_samples(samples, out_dir, config, config.cache_key(), progress)

@@ -4,8 +4,9 @@ their markdown layouts (the paper's Tables 1 and 2)."""
 from __future__ import annotations
 
 import json
+import os
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -53,10 +54,35 @@ def subset_sums(disparity: np.ndarray, gt: np.ndarray, no_hint: np.ndarray, miss
     return out
 
 
+def input_fingerprint(root: Path, paths: Iterable[Path]) -> list[list]:
+    """What identifies the files one sample's sums are computed from, for its cache key:
+    ``[path relative to root, size in bytes, mtime in ns]`` per file, ``[path, None, None]`` for
+    one that is absent (so that one appearing later is a change too).
+
+    Convention: size and modification time, not a hash of the content, so that checking a cached
+    evaluation reads no image. A file rewritten with the same size and its old mtime (restored, or
+    within the file system's timestamp resolution) is not seen as changed.
+
+    Raises:
+        OSError: a file that exists cannot be examined.
+    """
+    out = []
+    for p in paths:
+        name = Path(p).relative_to(root).as_posix()
+        try:
+            st = os.stat(p)
+        except FileNotFoundError:
+            out.append([name, None, None])
+        else:
+            out.append([name, st.st_size, st.st_mtime_ns])
+    return out
+
+
 def cached_sums(path: Path, key: dict, compute: Callable[[], dict | None]) -> dict | None:
     """One sample's metric sums: read from ``path`` if it was stored with the same ``key``, else
     computed and stored there (atomically), so an interrupted evaluation resumes where it stopped.
-    ``compute`` returns None for a sample it cannot score (nothing is stored, so a later run retries)."""
+    ``compute`` returns None for a sample it cannot score, or raises (nothing is stored either way,
+    so a later run retries)."""
     if path.exists():
         try:
             rec = json.loads(path.read_text())
