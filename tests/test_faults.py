@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
 import signal
 import socket
@@ -184,7 +185,7 @@ CASES = [
     Case("out holds the capture", None, r"--out .*: holds the input", out="."),
     Case("out is a file", lambda cap, tmp: (tmp / "notes.txt").write_text("mine"), r"is an existing file", out="notes.txt"),
     Case("out holds the user's files", lambda cap, tmp: (tmp / "photos").mkdir() or (tmp / "photos" / "a.jpg").write_bytes(b"x"),
-         r"not a monobino output; nothing in it was touched", out="photos"),
+         r"not a monobino output \(no manifest\); nothing in it was touched", out="photos"),
     Case("out is another kind of output", lambda cap, tmp: shutil.copytree(cap, tmp / "other_capture"),
          r"holds a monobino capture output, not a run output", out="other_capture"),
     Case("out under a file", lambda cap, tmp: (tmp / "notes.txt").write_text("mine"), r"notes.txt.*(Not a directory|existing file)",
@@ -225,13 +226,22 @@ CASES = [
          r"reference.png: (the image claims|size 100000x100000 differs)"),
     Case("rgb claims 10000x10000", write_file("rgb.png", png_header(10000, 10000)),
          r"rgb.png: (the image claims|size 10000x10000 differs)"),
+    # ground truth is optional to run: a bad one is one warning, and the result is written
     Case("gt PFM claims 100000x100000", write_file("gt/disparity.pfm", b"Pf\n100000 100000\n-1\n" + b"\0" * 64),
-         r"disparity.pfm: the PFM header claims 100000x100000"),
+         r"warning: .*disparity.pfm: the PFM header claims 100000x100000.*ground truth ignored", code=0,
+         method="msl+guided-sgm+fill"),
     Case("gt PFM negative width", write_file("gt/disparity.pfm", b"Pf\n-5 240\n-1\n" + b"\0" * 64),
-         r"disparity.pfm: the PFM header claims -5x240"),
-    Case("gt PFM truncated", truncate("gt/disparity.pfm", 0.5), r"disparity.pfm: truncated PFM data"),
-    Case("gt PFM not a PFM", write_file("gt/disparity.pfm", b"P6\n1 1\n255\n\0\0\0"), r"disparity.pfm: not a PFM file"),
-    Case("gt depth truncated", truncate("gt/depth.png", 0.3), r"depth.png: truncated PNG"),
+         r"warning: .*disparity.pfm: the PFM header claims -5x240.*ground truth ignored", code=0,
+         method="msl+guided-sgm+fill"),
+    Case("gt PFM truncated", truncate("gt/disparity.pfm", 0.5), r"warning: .*disparity.pfm: truncated PFM data", code=0,
+         method="msl+guided-sgm+fill"),
+    Case("gt PFM not a PFM", write_file("gt/disparity.pfm", b"P6\n1 1\n255\n\0\0\0"),
+         r"warning: .*disparity.pfm: not a PFM file", code=0,
+         method="msl+guided-sgm+fill"),
+    Case("gt depth truncated", truncate("gt/depth.png", 0.3), r"warning: .*depth.png: truncated PNG", code=0,
+         method="msl+guided-sgm+fill"),
+    Case("gt depth wrong size", resize("gt/depth.png"), r"warning: .*depth.png: size 90x100 differs", code=0,
+         method="msl+guided-sgm+fill"),
     # model files
     Case("model crafted pickle", crafted_pickle, r"model.pt: refused: the file holds objects other than tensors",
          method="model.pt"),
@@ -301,36 +311,39 @@ def test_fault(case, tmp_path, tiny_capture_dir, earlier_result, capfd):
     assert not [p for p in tmp_path.iterdir() if p.name.endswith((".partial", ".old"))]
 
 
-def test_rerun_replaces_an_earlier_result_and_an_unmarked_one_of_an_earlier_version(tmp_path, tiny_capture_dir,
-                                                                                    earlier_result):
+def test_rerun_replaces_only_a_result_that_is_all_monobinos(tmp_path, tiny_capture_dir, earlier_result, capfd):
     out = tmp_path / "out"
     shutil.copytree(earlier_result, out)
-    (out / "stale.txt").write_text("from the earlier run")
     assert main(["run", str(tiny_capture_dir), "--out", str(out), "--method", "msl"]) == 0
-    assert (out / "method.txt").read_text() == "msl\n" and not (out / "stale.txt").exists()
-    assert output_kind(out) == "run"
-    # A result written before the marker existed is recognised by its files and replaced too.
-    (out / MARKER).unlink()
-    assert main(["run", str(tiny_capture_dir), "--out", str(out), "--method", "sgbm"]) == 0
-    assert (out / "method.txt").read_text() == "sgbm\n"
+    assert (out / "method.txt").read_text() == "msl\n" and output_kind(out) == "run"
+    # A file the user added, a result file the user edited, a folder without a manifest (an earlier
+    # version's result): each is refused in one line naming it, and nothing changes.
+    for change, says in [(lambda: (out / "notes.txt").write_text("mine"), r"holds notes.txt \(not written by monobino\)"),
+                         (lambda: (out / "method.txt").write_text("edited"), r"method.txt \(changed since monobino wrote"),
+                         (lambda: (out / MARKER).write_text('{"kind": "run"}'), r"not a monobino output \(an invalid")]:
+        shutil.rmtree(out)
+        shutil.copytree(earlier_result, out)
+        change()
+        before = snapshot(tmp_path)
+        capfd.readouterr()
+        assert main(["run", str(tiny_capture_dir), "--out", str(out), "--method", "sgbm"]) == 2
+        err = [line for line in capfd.readouterr().err.splitlines() if line.strip()]
+        assert len(err) == 1 and re.search(says, err[0]), err
+        assert snapshot(tmp_path) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
-def test_outputs_of_an_earlier_version_are_recognised_and_replaced(tmp_path, tiny_capture, tiny_capture_dir):
+def test_an_output_without_a_manifest_is_never_replaced(tmp_path, tiny_capture, tiny_capture_dir):
     from monobino.io.capture import write_capture
 
     old = tmp_path / "capture"
     shutil.copytree(tiny_capture_dir, old)
-    (old / MARKER).unlink()  # as an earlier version wrote it
-    assert output_kind(old) == "capture"
-    write_capture(tiny_capture, old)
-    assert output_kind(old) == "capture" and (old / MARKER).is_file()
-    # A folder with some of those names but not all is somebody else's.
-    (tmp_path / "mine").mkdir()
-    (tmp_path / "mine" / "rig.yaml").write_text("mine")
+    (old / MARKER).unlink()  # as an earlier version wrote it, or copied by hand: nothing proves it monobino's
+    assert output_kind(old) is None
+    before = snapshot(tmp_path)
     with pytest.raises(MonobinoError, match="not a monobino output"):
-        write_capture(tiny_capture, tmp_path / "mine")
-    assert (tmp_path / "mine" / "rig.yaml").read_text() == "mine"
+        write_capture(tiny_capture, old)
+    assert snapshot(tmp_path) == before
 
 
 def test_out_is_the_current_folder(tmp_path, tiny_capture_dir, earlier_result, monkeypatch, capfd):

@@ -237,7 +237,7 @@ def cmd_run(args: RunArgs) -> int:
     import time
     from concurrent.futures import ThreadPoolExecutor
 
-    from monobino.atomic import check_output, output_folder, output_kind
+    from monobino.atomic import check_output, output_folder
     from monobino.io.capture import find_captures, read_capture
     from monobino.io.report import write_index
     from monobino.results import write_result
@@ -253,14 +253,14 @@ def cmd_run(args: RunArgs) -> int:
         check_output(args.out, "run", inputs)
     else:
         # A folder of results: index.html beside one result folder per capture.
-        output_folder(args.out, "run-folder", inputs, adopt=lambda p: (p / "index.html").is_file() and all(
-            c.name == "index.html" or c.name.startswith(".") or output_kind(c) == "run" for c in p.iterdir()))
-    done, finished, skipped = [], [], []
+        output_folder(args.out, "run-folder", inputs)
+    done, finished, skipped = [], [], {}
     seen_share: dict[int, float] = {}  # per rectification (a device constant): the share the IR camera sees
 
     def skip(folder: Path, e: BaseException) -> None:
-        skipped.append(folder.name)
-        print(f"monobino: skipping {folder}: {_one_line(e)}", file=sys.stderr)
+        skipped[folder.name] = _one_line(e)
+        print(f"monobino: skipping {folder}: {skipped[folder.name]}", file=sys.stderr)
+        _drop_stale_result(args.out / folder.name)
     # Over a folder, the next capture is read and the previous result written while a frame is
     # processed (one of each in flight).
     with ThreadPoolExecutor(1) as reader, ThreadPoolExecutor(1) as writer:
@@ -307,7 +307,7 @@ def cmd_run(args: RunArgs) -> int:
     if single:
         return 0
     done = [row for row in done if row[0] not in skipped]
-    write_index(args.out / "index.html", f"monobino run: {args.capture}", done)
+    write_index(args.out / "index.html", f"monobino run: {args.capture}", done, list(skipped.items()))
     # The first frame compiles and fills the caches: the rate is that of the frames after it.
     rate = (f"; {(len(finished) - 1) / (finished[-1] - finished[0]):.2f} frames/s after the first"
             if len(finished) > 1 else "")
@@ -316,6 +316,20 @@ def cmd_run(args: RunArgs) -> int:
         print(f"monobino: {len(skipped)} of {len(folders)} captures skipped: {', '.join(skipped)}", file=sys.stderr)
         return 1
     return 0
+
+
+def _drop_stale_result(folder: Path) -> None:
+    """Remove an earlier run's result of a capture that now fails, where every file in it is
+    provably monobino's (a folder holding anything else is left as it is)."""
+    from monobino.atomic import check_output, remove_output
+
+    if not folder.is_dir():
+        return
+    try:
+        check_output(folder, "run")
+    except MonobinoError:
+        return
+    remove_output(folder)
 
 
 def _finish_write(job, single: bool, skip) -> None:
@@ -385,11 +399,9 @@ def cmd_simulate(args: SimulateArgs) -> None:
         if (told.rgb.size, told.ir.size) != (rig.rgb.size, rig.ir.size):
             raise MonobinoError(f"{args.calibrated / 'rig.yaml'}: cameras of {told.rgb.size} and {told.ir.size}, the "
                                 f"simulated device's are {rig.rgb.size} and {rig.ir.size}")
-    from monobino.atomic import output_folder, output_kind
+    from monobino.atomic import output_folder
 
-    # A folder of captures from an earlier version holds only capture folders.
-    output_folder(args.out, "captures", inputs, adopt=lambda p: all(
-        c.name.startswith(".") or output_kind(c) == "capture" or (c / "rig.yaml").is_file() for c in p.iterdir()))
+    output_folder(args.out, "captures", inputs)
     record = yaml.safe_dump(realism_record(args.realism, level, true_rig), sort_keys=False, default_flow_style=None)
     for i in tqdm(range(args.scenes), desc="simulate", unit="scene"):
         seed = args.seed + i
@@ -653,6 +665,7 @@ def main(argv: list[str] | None = None) -> int:
     types = tuple(Annotated[cls, tyro.conf.subcommand(name)] for name, (cls, _) in COMMANDS.items())
     args = tyro.cli(Union[types], args=argv, prog="monobino", config=(tyro.conf.OmitSubcommandPrefixes,),  # type: ignore[valid-type]
                     description="Depth from RGB + filterless IR + speckle projector (structured light fused into stereo).")
+    args = _expand_user(args)
     for cls, fn in COMMANDS.values():
         if isinstance(args, cls):
             previous = _install_handlers()
@@ -671,8 +684,32 @@ def main(argv: list[str] | None = None) -> int:
                 print("monobino: interrupted", file=sys.stderr)
                 return 130
             finally:
+                from monobino.atomic import release_claims
+
+                release_claims()
                 _restore_handlers(previous)
     return 1
+
+
+def _expand_user(value):
+    """``value`` with every path in it (a ``Path``, a string that starts with ``~`` or a dataset
+    spec ``KIND:~/...``) expanded as a shell would: a quoted ``~`` means the same folder everywhere."""
+    import dataclasses
+
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        changes = {f.name: _expand_user(getattr(value, f.name)) for f in dataclasses.fields(value) if f.init}
+        return dataclasses.replace(value, **{k: v for k, v in changes.items() if v is not getattr(value, k)})
+    if isinstance(value, Path):
+        return value.expanduser() if str(value).startswith("~") else value
+    if isinstance(value, str):
+        spec = re.match(r"^([A-Za-z0-9_]+:)(~.*)$", value)
+        if spec:
+            return spec[1] + os.path.expanduser(spec[2])
+        return os.path.expanduser(value) if value.startswith("~") else value
+    if isinstance(value, tuple):
+        items = tuple(_expand_user(v) for v in value)
+        return items if any(a is not b for a, b in zip(items, value)) else value
+    return value
 
 
 class Terminated(KeyboardInterrupt):

@@ -388,9 +388,12 @@ def write_evaluation_report(path: Path, title: str, intro: str, pooled: dict, me
     atomic_write_text(path, _page(title, body))
 
 
-def write_index(path: Path, title: str, rows: list[tuple[str, str, str]]) -> None:
-    """An index page linking the reports of a run over several captures: (name, link, density)."""
+def write_index(path: Path, title: str, rows: list[tuple[str, str, str]],
+                failed: list[tuple[str, str]] = ()) -> None:
+    """An index page linking the reports of a run over several captures: (name, link, density),
+    then the captures that failed: (name, the one-line reason)."""
     body = _table(["capture", "pixels with depth"],
                   [[f"<a href='{html.escape(link)}'>{html.escape(name)}</a>", html.escape(density)]
-                   for name, link, density in rows], "index")
+                   for name, link, density in rows]
+                  + [[html.escape(name), f"failed: {html.escape(why)}"] for name, why in failed], "index")
     atomic_write_text(path, _page(title, body))
