@@ -20,6 +20,7 @@ LAYERS = (
     ("stereo",),
     ("datasets",),
     ("pipeline",),
+    ("kernels",),
     ("evaluation",),
     ("training", "spacetime"),
     ("results",),

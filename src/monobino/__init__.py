@@ -8,7 +8,7 @@ clouds, camera files, HTML reports, a RealSense source) → ``reproject`` (depth
 RGB camera, hints) → ``structured_light`` (IR vs reference → IR-frame depth) → ``simulate`` (virtual
 captures and sequences, the paper's "modified" pair) → ``stereo`` (passive and guided matchers, the
 networks, the confidence) → ``datasets`` (public stereo data) → ``pipeline`` (one frame through the
-stages) → ``evaluation`` (metrics, tables) → ``training`` (the networks' trainer) and ``spacetime``
+stages) → ``kernels`` (its numba kernels compiled ahead of a first run) → ``evaluation`` (metrics, tables) → ``training`` (the networks' trainer) and ``spacetime``
 (ground truth from moving speckles) → ``results`` (what ``run`` writes) → ``cli``.
 """
 
