@@ -48,7 +48,7 @@ def provably_monobinos(root: Path) -> set[str]:
         m = read_manifest(Path(top))
         if m is None or m.staging_for is not None:
             continue
-        owned.add((Path(top) / MARKER).relative_to(root).as_posix())
+        owned |= {Path(top).relative_to(root).as_posix(), (Path(top) / MARKER).relative_to(root).as_posix()}
         for rel in m.files:
             p = Path(top) / rel
             if p.is_file() and not p.is_symlink() and (p.stat().st_size, hashlib.sha256(p.read_bytes()).hexdigest()) in m.files[rel]:

@@ -12,13 +12,11 @@ import json
 import os
 import re
 import shutil
-import signal
 import socket
 import struct
 import subprocess
 import sys
 import threading
-import time
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -154,15 +152,18 @@ def first_weight(change: Callable[[dict, str], None]) -> Callable[[dict], None]:
 
 
 class Evil:
-    """A pickle that would run a command if it were ever unpickled."""
+    """A pickle that would run a command (touch ``target``) if it were ever unpickled."""
+
+    def __init__(self, target: Path):
+        self.target = target
 
     def __reduce__(self):
-        return (os.system, (f"touch {Path(os.environ.get('MONOBINO_PWNED', '/tmp/monobino_pwned'))}",))
+        return (os.system, (f"touch {self.target}",))
 
 
 def crafted_pickle(cap: Path, tmp: Path) -> None:
-    os.environ["MONOBINO_PWNED"] = str(tmp / "pwned")
-    torch.save({"format": "monobino-network-2", "config": "{}", "state_dict": {"w": Evil()}}, tmp / "model.pt")
+    torch.save({"format": "monobino-network-2", "config": "{}", "state_dict": {"w": Evil(tmp / "pwned")}},
+               tmp / "model.pt")
 
 
 @dataclass
@@ -415,19 +416,16 @@ def test_sigterm_while_writing_leaves_no_staging_folder_and_the_earlier_result(t
     out = tmp_path / "out"
     shutil.copytree(earlier_result, out)
     before = snapshot(out)
-    slow_write = ("import sys, time\nimport monobino.results as r\nslow = r.write_pfm\n"
-                  "def write_pfm(*a, **k):\n    time.sleep(2)\n    return slow(*a, **k)\n"
-                  "r.write_pfm = write_pfm\nfrom monobino.cli import main\nsys.exit(main(sys.argv[1:]))\n")
-    proc = subprocess.Popen([sys.executable, "-c", slow_write, "run", str(tiny_capture_dir), "--out", str(out),
-                             "--method", "sgbm"], stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    while not list(tmp_path.glob(".out.*.partial")) and time.monotonic() < deadline and proc.poll() is None:
-        time.sleep(0.05)
-    assert list(tmp_path.glob(".out.*.partial")), "the staging folder never appeared"
-    proc.send_signal(signal.SIGTERM)
-    err = proc.communicate(timeout=120)[1]
-    assert proc.returncode == 143, err
-    assert err.strip().splitlines() == ["monobino: terminated"]
+    # SIGTERM arrives once the new result is staged, before the swap; the writer goes on only when
+    # the handler has run (an event, not a race with a sleep).
+    term_when_staged = ("import os, signal, sys\nfrom monobino import atomic\n"
+                        "def at(step):\n    if step == 'staged':\n        os.kill(os.getpid(), signal.SIGTERM)\n"
+                        "        assert atomic._CANCELLED.wait(60)\n"
+                        "atomic._step = at\nfrom monobino.cli import main\nsys.exit(main(sys.argv[1:]))\n")
+    proc = subprocess.run([sys.executable, "-c", term_when_staged, "run", str(tiny_capture_dir), "--out", str(out),
+                           "--method", "sgbm"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 143, proc.stderr
+    assert proc.stderr.strip().splitlines() == ["monobino: terminated"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
     assert snapshot(out) == before
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import shutil
 import signal
 import sys
 import warnings
@@ -246,6 +245,10 @@ def cmd_run(args: RunArgs) -> int:
 
     method = args.method
     check_method(method)
+    from monobino.kernels import kernels_cached
+
+    if sys.stderr.isatty() and not kernels_cached():  # a person waiting (a script's stderr has one line per fault)
+        print("monobino: compiling kernels once (about a minute)", file=sys.stderr)
     inputs = (args.capture,) + ((Path(method),) if method.endswith(".pt") else ())
     folders = find_captures(args.capture) if args.capture.is_dir() else [args.capture]
     single = len(folders) == 1 and folders[0] == args.capture
@@ -360,7 +363,6 @@ def _one_line(e: BaseException) -> str:
 def cmd_simulate(args: SimulateArgs) -> None:
     from dataclasses import replace
 
-    from monobino.atomic import atomic_write_text
     from monobino.io.capture import write_capture
     from monobino.rig import load_rig, preset
     from monobino.simulate import simulate_capture
@@ -414,13 +416,12 @@ def cmd_simulate(args: SimulateArgs) -> None:
             if len(list((folder / SEQUENCE_DIR).glob("right_*.png"))) != args.sequence_frames:
                 write_sequence(simulate_sequence(rig, seed, args.sequence_frames, cfg, progress=True), folder)
         elif not (folder / "rig.yaml").exists():
-            write_capture(simulate_capture(true_rig, seed, cfg, reference=reference, described_as=told), folder)
-            if args.realism != "ideal":
-                atomic_write_text(folder / "realism.yaml", record)
+            write_capture(simulate_capture(true_rig, seed, cfg, reference=reference, described_as=told), folder,
+                          {"realism.yaml": record} if args.realism != "ideal" else None)
     print(f"{args.scenes} captures in {args.out}")
 
 
-def cmd_evaluate(args: EvaluateArgs) -> None:
+def cmd_evaluate(args: EvaluateArgs) -> int:
     from monobino.atomic import output_folder
     from monobino.datasets import is_dataset_spec, open_dataset
     from monobino.evaluation.evaluate import evaluate_folder
@@ -442,6 +443,8 @@ def cmd_evaluate(args: EvaluateArgs) -> None:
         _, md = evaluate_folder(root, out, config)
     print(md)
     print(f"wrote {out / 'results.json'} and {out / 'results.md'}; open {out / 'report.html'}")
+    failed = json.loads((out / "results.json").read_text()).get("failed", [])
+    return 1 if failed else 0  # as a folder run: the failures were named above, one line each
 
 
 def cmd_demo(args: DemoArgs) -> None:
@@ -469,8 +472,7 @@ def cmd_demo(args: DemoArgs) -> None:
             write_result(args.out / res.method, capture, res, min_confidence=config.pipeline.min_confidence)
             bar.update(1)
 
-    # A fresh simulation: drop the cached sums, so that every method runs (and writes) once more.
-    shutil.rmtree(args.out / "evaluation" / "per_capture", ignore_errors=True)
+    # A fresh simulation has new files: the cached sums are keyed by them, so every method runs (and writes) again.
     evaluate_folder(cap_dir, args.out / "evaluation", config, progress=False, on_result=write)
     bar.close()
     results = json.loads((args.out / "evaluation" / "results.json").read_text())

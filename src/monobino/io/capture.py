@@ -157,9 +157,12 @@ def _read_ground_truth(gt_dir: Path, rig: Rig, gt: str) -> GroundTruth | None:
     return GroundTruth(disp, depth, disp_ir, depth_ir, occluded, occluded_ir)
 
 
-def write_capture(capture: Capture, folder: str | Path) -> None:
-    """Write ``capture`` as a capture folder (8-bit images, PFM and mm-PNG ground truth), atomically."""
+def write_capture(capture: Capture, folder: str | Path, extra_text: dict[str, str] | None = None) -> None:
+    """Write ``capture`` as a capture folder (8-bit images, PFM and mm-PNG ground truth), atomically;
+    ``extra_text``: more text files by name (e.g. the simulator's ``realism.yaml``), in the same swap."""
     with atomic_output_dir(Path(folder), "capture") as stage:
+        for name, text in (extra_text or {}).items():
+            (stage / name).write_text(text)
         write_image(stage / "rgb.png", capture.rgb)
         write_image(stage / "ir.png", capture.ir)
         write_image(stage / "reference.png", capture.reference)

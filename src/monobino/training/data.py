@@ -69,7 +69,7 @@ class CaptureSource:
 
     def sample(self, rng: np.random.Generator) -> TrainingPair:
         folder = self.folders[int(rng.integers(len(self.folders)))]
-        return pair_from_capture(read_capture(folder), self.msl, self.cache)
+        return pair_from_capture(read_capture(folder, gt="required"), self.msl, self.cache)
 
 
 class SimulatorSource:
