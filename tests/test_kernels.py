@@ -68,9 +68,12 @@ def test_an_empty_cache_holds_no_kernels(tmp_path):
 
 
 @pytest.mark.slow
-def test_warming_fills_the_cache(tmp_path):
-    # About a minute on 2 cores: every kernel of a run compiled into a fresh NUMBA_CACHE_DIR.
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+def test_warming_fills_the_cache():
+    # The cache `make install` fills: seconds when it is there, about a minute when a kernel's source
+    # changed since (it is compiled again).
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     out = subprocess.run([sys.executable, "-m", "monobino.kernels"], env=env, capture_output=True, text=True)
-    assert out.returncode == 0 and out.stdout == "monobino: compiling kernels once (about a minute) ... done\n", out
-    assert _cached_in(tmp_path / "numba") is True
+    assert out.returncode == 0 and out.stdout in ("monobino: kernels already compiled\n",
+                                                  "monobino: compiling kernels once (about a minute) ... done\n"), out
+    code = "from monobino.kernels import kernels_cached; print(kernels_cached())"
+    assert subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True).stdout == "True\n"

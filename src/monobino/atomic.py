@@ -537,8 +537,8 @@ def _exchange(a: Path, b: Path) -> bool:
 
 def _siblings(path: Path) -> list[Path]:
     """Hidden folders beside ``path`` that our staging and set-aside names would give."""
-    return [p for p in path.parent.glob(f".{path.name}.*") if p.name.endswith((STAGE_SUFFIX, ASIDE_SUFFIX))
-            and p.is_dir() and not p.is_symlink()]
+    return [path.parent / n for n in os.listdir(path.parent) if n.startswith(f".{path.name}.")
+            and n.endswith((STAGE_SUFFIX, ASIDE_SUFFIX)) and (path.parent / n).is_dir() and not (path.parent / n).is_symlink()]
 
 
 def _recover(path: Path, kind: str) -> None:
@@ -641,10 +641,3 @@ def _remove_swapped_out(folder: Path | None) -> None:
     if kept:
         warnings.warn(f"{folder}: the earlier result's folder was kept: it holds {', '.join(kept[:3])}",
                       MonobinoWarning, stacklevel=4)
-
-
-def os_error_line(e: OSError) -> str:
-    """One line for an OS error, naming the path: ``PATH: No space left on device``."""
-    where = e.filename if e.filename is not None else ""
-    what = e.strerror or errno.errorcode.get(e.errno or 0, "") or str(e)
-    return f"{where}: {what}" if where else what

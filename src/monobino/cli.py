@@ -18,7 +18,7 @@ import tyro
 import yaml
 from tqdm import tqdm
 
-from monobino.errors import MonobinoError
+from monobino.errors import MonobinoError, one_line
 from monobino.evaluation.evaluate import EvaluationConfig
 from monobino.pipeline import DEFAULT_METHOD, NETWORK_METHODS, PipelineConfig
 from monobino.rig.calibrate import BoardConfig
@@ -38,8 +38,9 @@ class RunArgs:
     """Capture folder (rgb.png, ir.png, reference.png, rig.yaml), or a folder of capture folders
     (each gets OUT/NAME/ and OUT/index.html links their reports; a bad capture is reported and skipped)."""
     out: Path
-    """Output folder (replaced atomically: a failed run leaves an earlier result untouched); it
-    holds report.html, the page to look at first."""
+    """Output folder (replaced in one atomic exchange: a failed or killed run leaves the earlier result
+    whole; only a folder whose every file monobino wrote is replaced); it holds report.html, the page
+    to look at first."""
     method: str = DEFAULT_METHOD
     """The method: the default is the one that measures best on real photographs (docs/benchmarks.md).
     Classical: msl+guided-sgm (structured light where it answers, guided SGM elsewhere), guided-sgm
@@ -261,7 +262,7 @@ def cmd_run(args: RunArgs) -> int:
     seen_share: dict[int, float] = {}  # per rectification (a device constant): the share the IR camera sees
 
     def skip(folder: Path, e: BaseException) -> None:
-        skipped[folder.name] = _one_line(e)
+        skipped[folder.name] = one_line(e)
         print(f"monobino: skipping {folder}: {skipped[folder.name]}", file=sys.stderr)
         _drop_stale_result(args.out / folder.name)
     # Over a folder, the next capture is read and the previous result written while a frame is
@@ -343,21 +344,6 @@ def _finish_write(job, single: bool, skip) -> None:
         if single:
             raise
         skip(job.folder, e)
-
-
-def _one_line(e: BaseException) -> str:
-    """A one-line account of an exception: a user's mistake as it is, an OS error with its path, and
-    anything else as an internal error of the named type."""
-    from monobino.atomic import os_error_line
-
-    if isinstance(e, MonobinoError):
-        return str(e)
-    if isinstance(e, OSError):
-        return os_error_line(e)
-    if isinstance(e, MemoryError):
-        return "out of memory"
-    text = " ".join(str(e).split())
-    return f"internal error ({type(e).__name__}{': ' + text[:300] if text else ''})"
 
 
 def cmd_simulate(args: SimulateArgs) -> None:
@@ -677,7 +663,7 @@ def main(argv: list[str] | None = None) -> int:
                 configure_threads()
                 return int(fn(args) or 0)
             except (MonobinoError, OSError, MemoryError) as e:
-                print(f"monobino: error: {_one_line(e)}", file=sys.stderr)
+                print(f"monobino: error: {one_line(e)}", file=sys.stderr)
                 return 2
             except Terminated:
                 print("monobino: terminated", file=sys.stderr)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import errno
+
 import numpy as np
 
 
@@ -11,6 +13,26 @@ class MonobinoError(ValueError):
 
 class MonobinoWarning(UserWarning):
     """Something the user should know that does not stop the run (the CLI prints it as one line)."""
+
+
+def os_error_line(e: OSError) -> str:
+    """One line for an OS error, naming the path: ``PATH: No space left on device``."""
+    where = e.filename if e.filename is not None else ""
+    what = e.strerror or errno.errorcode.get(e.errno or 0, "") or str(e)
+    return f"{where}: {what}" if where else what
+
+
+def one_line(e: BaseException) -> str:
+    """A one-line account of an exception: a user's mistake as it is, an OS error with its path, and
+    anything else as an internal error of the named type."""
+    if isinstance(e, MonobinoError):
+        return str(e)
+    if isinstance(e, OSError):
+        return os_error_line(e)
+    if isinstance(e, MemoryError):
+        return "out of memory"
+    text = " ".join(str(e).split())
+    return f"internal error ({type(e).__name__}{': ' + text[:300] if text else ''})"
 
 
 def check_image(x: np.ndarray, layout: str, name: str) -> np.ndarray:

@@ -14,8 +14,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from monobino.atomic import atomic_write_text, os_error_line
-from monobino.errors import MonobinoError
+from monobino.atomic import atomic_write_text
+from monobino.errors import MonobinoError, one_line
 from monobino.evaluation.tables import (CONDITIONS, DEPTH_EDGES, cached_sums, markdown_table, markdown_table1,
                                         method_key, method_label, pool_by_depth, pool_sums, pool_table1, pool_trust,
                                         trust_sections)
@@ -85,16 +85,6 @@ class EvaluationSamples:
     """The error map's file name under ``error_maps/`` of (sample, method label, condition)."""
 
 
-def _one_line(e: BaseException) -> str:
-    # Worded as the command line reports an error.
-    if isinstance(e, MonobinoError):
-        return str(e)
-    if isinstance(e, OSError):
-        return os_error_line(e)
-    text = " ".join(str(e).split())
-    return f"internal error ({type(e).__name__}{': ' + text[:300] if text else ''})"
-
-
 def evaluate_samples(samples: EvaluationSamples, out_dir: Path, config: EvaluationConfig, key: dict,
                      progress: bool = True) -> tuple[dict, str]:
     """Score every sample (reusing the sums cached under ``out_dir`` with the same ``key`` and the
@@ -121,7 +111,7 @@ def evaluate_samples(samples: EvaluationSamples, out_dir: Path, config: Evaluati
         try:
             sums = cached_sums(per_dir / f"{name}.json", {**key, **samples.key(i)}, lambda i=i: samples.compute(i))
         except (ValueError, OSError) as e:
-            failed.append({"name": name, "error": _one_line(e)})
+            failed.append({"name": name, "error": one_line(e)})
             tqdm.write(f"monobino: skipping {name}: {failed[-1]['error']}", file=sys.stderr)
             continue
         if sums is not None:

@@ -223,7 +223,8 @@ def _bad_curve_uri(pooled: dict, methods: tuple[str, ...], conditions: tuple[str
                 ax.plot([0.5, 1, 2], [r["bad_0_5"], r["bad_1"], r["bad_2"]], marker="o", **styles[m])
         ax.set(xlabel="threshold x, px", ylabel="Bad x, %", title=f"projector {c}", ylim=(0, 100), xticks=[0.5, 1, 2])
         ax.grid(alpha=0.3)
-    axes[0][-1].legend(fontsize=7, loc="upper right")
+    if axes[0][-1].get_legend_handles_labels()[0]:  # nothing scored: no curve to name
+        axes[0][-1].legend(fontsize=7, loc="upper right")
     return _figure_uri(fig)
 
 
