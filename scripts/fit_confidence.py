@@ -1,7 +1,8 @@
 """Fit the bundled confidence weights (``src/monobino/models/confidence.json``).
 
     monobino simulate --out runs/confidence-rooms --scenes 12 --seed 1000 --preset half
-    python scripts/fit_confidence.py runs/confidence-rooms
+    python scripts/fit_confidence.py runs/confidence-rooms --out runs/confidence.json
+    python scripts/fit_confidence.py runs/confidence-rooms --replace-bundled   # the package's own weights
 
 Training rooms only (seeds from 1000): the test rooms (seeds 100…) and the real pairs stay unseen.
 Point it at captures of your own device (with ``gt/disparity.pfm``, e.g. from ``monobino spacetime
@@ -23,10 +24,13 @@ from monobino.training.confidence import CLASSICAL_FITS, fit_confidence
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("captures", type=Path, help="a folder of captures with ground truth")
-    ap.add_argument("--out", type=Path, default=MODEL_PATH, help="the weights file to write")
+    where = ap.add_mutually_exclusive_group(required=True)
+    where.add_argument("--out", type=Path, help="the weights file to write")
+    where.add_argument("--replace-bundled", action="store_true", help=f"overwrite the packaged weights ({MODEL_PATH})")
     ap.add_argument("--methods", nargs="+", default=list(CLASSICAL_FITS + NETWORK_METHODS),
                     help="methods to fit weights for (default: the classical families and every bundled network)")
     args = ap.parse_args()
+    args.out = MODEL_PATH if args.replace_bundled else args.out
     captures = (read_capture(f) for f in find_captures(args.captures))
     summary = fit_confidence(captures, args.out, methods=tuple(args.methods))
     for key, s in summary.items():
