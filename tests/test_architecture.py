@@ -24,6 +24,7 @@ LAYERS = (
     ("evaluation",),
     ("training", "spacetime"),
     ("results",),
+    ("runs", "demo"),
     ("cli",),
 )
 """Bottom to top: a module may import from its own layer's package or from a lower layer."""

@@ -98,7 +98,8 @@ def test_evaluate_reports_the_trusted_depth_and_auses_and_demo_summarises_them(t
     import html
     import shutil
 
-    from monobino.cli import demo_summary, main
+    from monobino.cli import main
+    from monobino.demo import demo_summary
     from monobino.io.report import fmt
 
     root = tmp_path / "caps"

@@ -9,7 +9,8 @@ RGB camera, hints) → ``structured_light`` (IR vs reference → IR-frame depth)
 captures and sequences, the paper's "modified" pair) → ``stereo`` (passive and guided matchers, the
 networks, the confidence) → ``datasets`` (public stereo data) → ``pipeline`` (one frame through the
 stages) → ``kernels`` (its numba kernels compiled ahead of a first run) → ``evaluation`` (metrics, tables) → ``training`` (the networks' trainer) and ``spacetime``
-(ground truth from moving speckles) → ``results`` (what ``run`` writes) → ``cli``.
+(ground truth from moving speckles) → ``results`` (what ``run`` writes), ``runs`` (a run over a folder of captures) and ``demo`` → ``cli``
+(argument schemas and dispatch).
 """
 
 import os

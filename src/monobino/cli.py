@@ -9,14 +9,12 @@ import re
 import signal
 import sys
 import warnings
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-import numpy as np
 import tyro
 import yaml
-from tqdm import tqdm
 
 from monobino.errors import MonobinoError, one_line
 from monobino.evaluation.evaluate import EvaluationConfig
@@ -234,177 +232,20 @@ def cmd_view(args: ViewArgs) -> None:
 
 
 def cmd_run(args: RunArgs) -> int:
-    import time
-    from concurrent.futures import ThreadPoolExecutor
+    from monobino.runs import run_captures
 
-    from monobino.atomic import check_output, output_folder
-    from monobino.io.capture import find_captures, read_capture
-    from monobino.io.report import write_index
-    from monobino.results import write_result
-    from monobino.pipeline import check_method, run_pipeline
-    from monobino.reproject import rig_disparity_range
-
-    method = args.method
-    check_method(method)
-    from monobino.kernels import kernels_cached
-
-    if sys.stderr.isatty() and not kernels_cached():  # a person waiting (a script's stderr has one line per fault)
-        print("monobino: compiling kernels once (about a minute)", file=sys.stderr)
-    inputs = (args.capture,) + ((Path(method),) if method.endswith(".pt") else ())
-    folders = find_captures(args.capture) if args.capture.is_dir() else [args.capture]
-    single = len(folders) == 1 and folders[0] == args.capture
-    if single:
-        check_output(args.out, "run", inputs)
-    else:
-        # A folder of results: index.html beside one result folder per capture.
-        output_folder(args.out, "run-folder", inputs)
-    done, finished, skipped = [], [], {}
-    seen_share: dict[int, float] = {}  # per rectification (a device constant): the share the IR camera sees
-
-    def skip(folder: Path, e: BaseException) -> None:
-        skipped[folder.name] = one_line(e)
-        print(f"monobino: skipping {folder}: {skipped[folder.name]}", file=sys.stderr)
-        _drop_stale_result(args.out / folder.name)
-    # Over a folder, the next capture is read and the previous result written while a frame is
-    # processed (one of each in flight).
-    with ThreadPoolExecutor(1) as reader, ThreadPoolExecutor(1) as writer:
-        next_read = reader.submit(read_capture, folders[0])
-        writing = None
-        for i, folder in enumerate(tqdm(folders, desc="run", unit="capture", disable=single)):
-            reading = next_read
-            if i + 1 < len(folders):
-                next_read = reader.submit(read_capture, folders[i + 1])
-            try:
-                capture = reading.result()
-                t0 = time.perf_counter()
-                res = run_pipeline(capture, method, args.pipeline, projector=args.projector)
-                seconds = time.perf_counter() - t0
-                rect = res.rectification
-                if id(rect) not in seen_share:
-                    seen_share[id(rect)] = 100 * rect.ir_coverage(rig_disparity_range(rect, args.pipeline.min_depth_m)).mean()
-                seen = seen_share[id(rect)]
-            except Exception as e:  # one bad capture of many is reported and skipped, whatever it raised
-                if single:
-                    raise
-                skip(folder, e)
-                continue
-            out = args.out if single else args.out / folder.name
-            if writing is not None:
-                _finish_write(writing, single, skip)
-            writing = writer.submit(
-                lambda out=out, capture=capture, res=res, seconds=seconds, seen=seen: write_result(
-                    out, capture, res, args.projector, args.pipeline.min_confidence,
-                    {"pipeline (rectify, structured light, hints, matching)": seconds}, args.outputs, inputs,
-                    args.undistort,
-                    [("RGB pixels the IR camera can see", f"{seen:.1f}%")]))
-            writing.folder = folder
-            page = "report.html" if args.outputs == "all" else "depth.png"
-            trusted = 100 * np.isfinite(res.trusted_depth_m(args.pipeline.min_confidence)).mean()
-            done.append((folder.name, f"{folder.name}/{page}", f"{trusted:.1f}%"))
-            finished.append(time.perf_counter())
-            print(f"{folder.name}: {method}: trusted depth on {trusted:.1f}% of the pixels "
-                  f"({100 * np.isfinite(res.depth_m).mean():.1f}% with any answer; the IR camera sees {seen:.1f}% of "
-                  f"the RGB image), structured light {100 * res.msl.density:.1f}%, {seconds:.2f} s; "
-                  f"writing {out / page}")
-        if writing is not None:
-            _finish_write(writing, single, skip)
-    if single:
-        return 0
-    done = [row for row in done if row[0] not in skipped]
-    write_index(args.out / "index.html", f"monobino run: {args.capture}", done, list(skipped.items()))
-    # The first frame compiles and fills the caches: the rate is that of the frames after it.
-    rate = (f"; {(len(finished) - 1) / (finished[-1] - finished[0]):.2f} frames/s after the first"
-            if len(finished) > 1 else "")
-    print(f"{len(done)} of {len(folders)} captures{rate}; index in {args.out / 'index.html'}")
-    if skipped:
-        print(f"monobino: {len(skipped)} of {len(folders)} captures skipped: {', '.join(skipped)}", file=sys.stderr)
-        return 1
-    return 0
-
-
-def _drop_stale_result(folder: Path) -> None:
-    """Remove an earlier run's result of a capture that now fails, where every file in it is
-    provably monobino's (a folder holding anything else is left as it is)."""
-    from monobino.atomic import check_output, remove_output
-
-    if not folder.is_dir():
-        return
-    try:
-        check_output(folder, "run")
-    except MonobinoError:
-        return
-    remove_output(folder)
-
-
-def _finish_write(job, single: bool, skip) -> None:
-    """Wait for a result's write; over a folder, a failed write skips that capture."""
-    try:
-        job.result()
-    except Exception as e:
-        if single:
-            raise
-        skip(job.folder, e)
+    return run_captures(args.capture, args.out, args.method, args.pipeline, args.projector, args.outputs,
+                        args.undistort)
 
 
 def cmd_simulate(args: SimulateArgs) -> None:
-    from dataclasses import replace
-
-    from monobino.io.capture import write_capture
     from monobino.rig import load_rig, preset
-    from monobino.simulate import simulate_capture
-    from monobino.simulate.render import render_reference
+    from monobino.simulate.folder import simulate_folder
 
-    if args.scenes < 1:
-        raise MonobinoError(f"--scenes: must be >= 1, got {args.scenes}")
-    if not 0 <= args.sim.scene.textured_fraction <= 1:
-        raise MonobinoError(f"--scene.textured-fraction: must be in [0, 1], got {args.sim.scene.textured_fraction}")
     rig = load_rig(args.rig) if args.rig else preset(args.preset)
     inputs = tuple(p for p in (args.rig, args.calibrated) if p is not None)
-    cfg = args.sim
-    if args.sequence_frames < 0:
-        raise MonobinoError(f"--sequence-frames: must be >= 0, got {args.sequence_frames}")
-    from monobino.simulate.realism import REALISM, device_rigs, realism_record
-
-    level = REALISM[args.realism]
-    true_rig, told = device_rigs(rig, level, cfg.pattern_seed)  # one device: its errors do not change per scene
-    cfg = replace(cfg, focus_distance_m=level.focus_distance_m, defocus_px_m=level.defocus_px_m,
-                  dot_slant=level.dot_slant)
-    if args.calibration_views:
-        from monobino.atomic import output_folder
-        from monobino.simulate.calibration import render_calibration_set
-
-        output_folder(args.out, "calibration-images", inputs)
-        render_calibration_set(true_rig, args.out, args.calibration_views, seed=args.seed, cfg=cfg)
-        print(f"calibration folder {args.out}: {args.calibration_views} checkerboard views, 2 walls "
-              f"(monobino calibrate {args.out} --out RIG_DIR)")
-        return
-    reference = render_reference(true_rig, cfg)
-    if args.calibrated is not None:
-        from monobino.io.images import read_image
-
-        told = load_rig(args.calibrated / "rig.yaml")
-        reference = read_image(args.calibrated / "reference.png", grey=True)
-        if (told.rgb.size, told.ir.size) != (rig.rgb.size, rig.ir.size):
-            raise MonobinoError(f"{args.calibrated / 'rig.yaml'}: cameras of {told.rgb.size} and {told.ir.size}, the "
-                                f"simulated device's are {rig.rgb.size} and {rig.ir.size}")
-    from monobino.atomic import output_folder
-
-    output_folder(args.out, "captures", inputs)
-    record = yaml.safe_dump(realism_record(args.realism, level, true_rig), sort_keys=False, default_flow_style=None)
-    for i in tqdm(range(args.scenes), desc="simulate", unit="scene"):
-        seed = args.seed + i
-        folder = args.out / f"scene_{seed:05d}"
-        if args.sequence_frames:
-            from monobino.simulate.sequence import SEQUENCE_DIR, simulate_sequence, write_sequence
-
-            if args.realism != "ideal":
-                raise MonobinoError("--realism: sequences are rendered ideal only")
-            if len(list((folder / SEQUENCE_DIR).glob("right_*.png"))) != args.sequence_frames:
-                write_sequence(simulate_sequence(rig, seed, args.sequence_frames, cfg, progress=True), folder)
-        elif not (folder / "rig.yaml").exists():
-            write_capture(simulate_capture(true_rig, seed, cfg, reference=reference, described_as=told), folder,
-                          {"realism.yaml": record} if args.realism != "ideal" else None)
-    print(f"{args.scenes} captures in {args.out}")
+    print(simulate_folder(args.out, rig, args.scenes, args.seed, args.sim, args.realism, args.calibrated,
+                          args.sequence_frames, args.calibration_views, inputs))
 
 
 def cmd_evaluate(args: EvaluateArgs) -> int:
@@ -434,81 +275,9 @@ def cmd_evaluate(args: EvaluateArgs) -> int:
 
 
 def cmd_demo(args: DemoArgs) -> None:
-    from monobino.atomic import output_folder
-    from monobino.evaluation.evaluate import evaluate_folder
-    from monobino.io.capture import read_capture, write_capture
-    from monobino.results import write_result
-    from monobino.rig import preset
-    from monobino.simulate import SceneConfig, SimConfig, simulate_capture
+    from monobino.demo import run_demo
 
-    output_folder(args.out, "demo")
-    output_folder(args.out / "evaluation", "evaluation", option="the demo's evaluation folder")
-    rig = preset(args.preset)
-    cfg = SimConfig(scene=SceneConfig(textured_fraction=0.0))
-    cap_dir = args.out / "capture"
-    print(f"simulating a weak-texture room (seed {args.seed}, {rig.image_size[0]}x{rig.image_size[1]}) ...")
-    write_capture(simulate_capture(rig, args.seed, cfg), cap_dir)
-    capture = read_capture(cap_dir)
-    config = EvaluationConfig()
-    bar = tqdm(total=len(config.methods), desc="methods", unit="method")
-
-    def write(res, projector: str) -> None:
-        # Every method runs once: its projector-on result is written as ``run`` would, then scored.
-        if projector == "on":
-            write_result(args.out / res.method, capture, res, min_confidence=config.pipeline.min_confidence)
-            bar.update(1)
-
-    # A fresh simulation has new files: the cached sums are keyed by them, so every method runs (and writes) again.
-    evaluate_folder(cap_dir, args.out / "evaluation", config, progress=False, on_result=write)
-    bar.close()
-    results = json.loads((args.out / "evaluation" / "results.json").read_text())
-    print(demo_summary(results, tuple(config.methods)))
-    print(f"outputs in {args.out}/<method>/ (depth.png, confidence.png, cloud.ply, report.html, ...); tables in "
-          f"{args.out}/evaluation/results.md; open {args.out}/evaluation/report.html")
-
-
-def demo_summary(results: dict, methods: tuple[str, ...]) -> str:
-    """The demo's printout from an evaluation's ``results.json``: one compact table, three lines on the
-    default and the best method, and a legend of the column names."""
-    from monobino.evaluation.tables import method_label
-    from monobino.io.report import fmt, fmt_mm
-    from monobino.pipeline import DEFAULT_METHOD
-
-    metrics, trust, t = results["metrics"]["all"], results.get("trust", {}), results.get("min_confidence", 0)
-    labels = [method_label(m) for m in methods]
-    width = max(len(m) for m in labels) + 10
-    head = (f"{'method':{width}s} {'Bad2 on':>8s} {'Bad2 off':>8s} {'trusted on':>10s} {'its Bad2':>8s} "
-            f"{'its MAE mm':>10s} {'trusted off':>11s} {'its Bad2':>8s} {'AUSE on':>7s}")
-    lines = [head]
-    for m in labels:
-        on, off = metrics.get(m, {}).get("on", {}), metrics.get(m, {}).get("off", {})
-        ton, toff = trust.get(m, {}).get("on", {}), trust.get(m, {}).get("off", {})
-        name = f"{m} (default)" if m == DEFAULT_METHOD else m
-        lines.append(f"{name:{width}s} {fmt(on.get('bad_2'), True):>8s} {fmt(off.get('bad_2'), True):>8s} "
-                     f"{fmt(ton.get('trusted_density'), True):>10s} {fmt(ton.get('trusted_bad_2'), True):>8s} "
-                     f"{fmt_mm(ton.get('depth', {}).get('mae_mm', float('nan'))):>10s} "
-                     f"{fmt(toff.get('trusted_density'), True):>11s} {fmt(toff.get('trusted_bad_2'), True):>8s} "
-                     f"{fmt(ton.get('ause'), True):>7s}")
-    dense = [m for m in labels if m != "msl" and metrics.get(m, {}).get("on")]
-    best = min(dense, key=lambda m: metrics[m]["on"]["bad_2"]) if dense else None
-    d_on, d_t = metrics.get(DEFAULT_METHOD, {}).get("on", {}), trust.get(DEFAULT_METHOD, {}).get("on", {})
-    lines += ["",
-              f"default: {DEFAULT_METHOD}: with the projector on, trusted depth on {fmt(d_t.get('trusted_density'), True)}% "
-              f"of the pixels, {fmt(d_t.get('trusted_bad_2'), True)}% of them off by > 2 px, mean error "
-              f"{fmt_mm(d_t.get('depth', {}).get('mae_mm', float('nan')))} mm; every answer: Bad2 "
-              f"{fmt(d_on.get('bad_2'), True)}%.",
-              f"best on this scene (Bad2 of every answer, projector on): {best} "
-              f"({fmt(metrics[best]['on']['bad_2'], True)}%)." if best else "best on this scene: none scored.",
-              f"projector off (plain stereo): the default keeps {fmt(trust.get(DEFAULT_METHOD, {}).get('off', {}).get('trusted_density'), True)}% "
-              f"of the pixels, Bad2 {fmt(trust.get(DEFAULT_METHOD, {}).get('off', {}).get('trusted_bad_2'), True)}% of them.",
-              "",
-              "legend: Bad2 = % of the ground-truth pixels off by more than 2 px of disparity, every answer scored "
-              "(a missing one counts as bad); on / off = projector on / off; trusted = % of the pixels depth.png keeps "
-              f"(confidence >= {t:g}), its Bad2 and its MAE (mean depth error, mm) are over those pixels; AUSE = how "
-              "far the confidence's ranking of the pixels is from the ideal, percentage points (lower is better); "
-              "msl = structured light alone, scored on the pixels it reports. The paper's full Table 2 (EPE, Bad0.5/1/2, "
-              "pixels without a hint) and Table 1 are in results.md."]
-    return "\n".join(lines)
+    run_demo(args.out, args.preset, args.seed)
 
 
 def cmd_train(args: TrainArgs) -> None:
@@ -542,35 +311,9 @@ def cmd_spacetime(args: SpacetimeArgs) -> None:
 
 
 def cmd_calibrate(args: CalibrateArgs) -> None:
-    import json
+    from monobino.io.calibration import write_calibration
 
-    from monobino.atomic import atomic_output_dir, check_output
-    from monobino.io.images import write_image
-    from monobino.rig import save_rig
-    from monobino.io.calibration import calibrate_folder
-
-    if not args.folder.is_dir():
-        raise MonobinoError(f"{args.folder}: not a folder")
-    check_output(args.out, "calibration", (args.folder,))
-    if min(args.board.corners) < 2 or args.board.square_mm <= 0:
-        raise MonobinoError(f"--board: corners must be >= 2 and square-mm > 0, got {args.board.corners}, {args.board.square_mm}")
-    rig, reference, report = calibrate_folder(args.folder, args.board)
-    for name in report.views_without_board:
-        print(f"monobino: {name}: the board is not found in both images; view left out", file=sys.stderr)
-    for name in report.views_dropped:
-        print(f"monobino: {name}: reprojection error {max(report.rms_px[name].values()):.2f} px stands out; view "
-              "left out", file=sys.stderr)
-    with atomic_output_dir(args.out, "calibration", (args.folder,)) as stage:
-        save_rig(rig, stage / "rig.yaml")
-        write_image(stage / "reference.png", reference)
-        (stage / "calibration.json").write_text(json.dumps(asdict(report), indent=1, default=float))
-    worst = max(report.rms_px.items(), key=lambda kv: max(kv[1].values()))
-    print(f"{len(report.views_used)} views: stereo RMS {report.stereo_rms_px:.3f} px (worst view {worst[0]}: "
-          f"{max(worst[1].values()):.3f} px); fx {rig.rgb.fx:.2f} / {rig.ir.fx:.2f} px, stereo baseline "
-          f"{1000 * rig.stereo_baseline_m:.2f} mm, projector {1000 * rig.msl_baseline_m:.2f} mm "
-          f"(y {1000 * rig.projector_centre_in_ir[1]:.2f}, z {1000 * rig.projector_centre_in_ir[2]:.2f} mm, fit "
-          f"{report.projector_fit_rms_px:.2f} px), Z_ref {rig.reference_distance_m:.4f} m tilted "
-          f"{rig.reference_tilt_deg:.2f} deg; wrote {args.out}")
+    print(write_calibration(args.folder, args.out, args.board))
 
 
 def cmd_capture(args: CaptureArgs) -> None:

@@ -3,13 +3,17 @@ calibrate`` reads) → a rig and its reference image, with :mod:`monobino.rig.ca
 
 from __future__ import annotations
 
+import json
+import sys
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
+from monobino.atomic import atomic_output_dir, check_output
 from monobino.errors import MonobinoError
-from monobino.io.images import read_image
-from monobino.rig import Rig
+from monobino.io.images import read_image, write_image
+from monobino.rig import Rig, save_rig
 from monobino.rig.calibrate import BoardConfig, CalibrationReport, calibrate_cameras, projector_centre, wall_plane
 
 
@@ -64,3 +68,32 @@ def calibrate_folder(folder: Path, board: BoardConfig) -> tuple[Rig, np.ndarray,
     n0, d0 = planes[0]
     rig = Rig(rgb, ir, T_ir_from_rgb, T_projector_from_ir, float(d0 / n0[2]), reference_normal=n0)
     return rig, speckles[0], report
+
+
+def write_calibration(folder: Path, out: Path, board: BoardConfig) -> str:
+    """``monobino calibrate``: :func:`calibrate_folder` of ``folder`` written to ``out`` (``rig.yaml``,
+    ``reference.png``, ``calibration.json``) in one atomic replacement; each view left out is one line
+    on stderr. Returns the summary line (RMS, focal lengths, baselines, the reference wall)."""
+    folder, out = Path(folder), Path(out)
+    if not folder.is_dir():
+        raise MonobinoError(f"{folder}: not a folder")
+    check_output(out, "calibration", (folder,))
+    if min(board.corners) < 2 or board.square_mm <= 0:
+        raise MonobinoError(f"--board: corners must be >= 2 and square-mm > 0, got {board.corners}, {board.square_mm}")
+    rig, reference, report = calibrate_folder(folder, board)
+    for name in report.views_without_board:
+        print(f"monobino: {name}: the board is not found in both images; view left out", file=sys.stderr)
+    for name in report.views_dropped:
+        print(f"monobino: {name}: reprojection error {max(report.rms_px[name].values()):.2f} px stands out; view "
+              "left out", file=sys.stderr)
+    with atomic_output_dir(out, "calibration", (folder,)) as stage:
+        save_rig(rig, stage / "rig.yaml")
+        write_image(stage / "reference.png", reference)
+        (stage / "calibration.json").write_text(json.dumps(asdict(report), indent=1, default=float))
+    worst = max(report.rms_px.items(), key=lambda kv: max(kv[1].values()))
+    return (f"{len(report.views_used)} views: stereo RMS {report.stereo_rms_px:.3f} px (worst view {worst[0]}: "
+            f"{max(worst[1].values()):.3f} px); fx {rig.rgb.fx:.2f} / {rig.ir.fx:.2f} px, stereo baseline "
+            f"{1000 * rig.stereo_baseline_m:.2f} mm, projector {1000 * rig.msl_baseline_m:.2f} mm "
+            f"(y {1000 * rig.projector_centre_in_ir[1]:.2f}, z {1000 * rig.projector_centre_in_ir[2]:.2f} mm, fit "
+            f"{report.projector_fit_rms_px:.2f} px), Z_ref {rig.reference_distance_m:.4f} m tilted "
+            f"{rig.reference_tilt_deg:.2f} deg; wrote {out}")
