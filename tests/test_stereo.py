@@ -65,17 +65,44 @@ def test_guided_sgm_beats_passive_on_white_walls():
     assert guided.bad_2 < 0.7 * min(plain.bad_2, passive.bad_2)
 
 
+def _reference_census(img: np.ndarray, r: int) -> np.ndarray:
+    """Census codes pixel by pixel, from the definition: over the (2r+1)² window with replicated
+    borders, neighbours in row-major order (the first in the highest bit), a bit set where the
+    neighbour is darker than the centre."""
+    h, w = img.shape
+    pad = np.pad(img.astype(np.float32), r, mode="edge")
+    out = np.zeros((h, w), np.uint64)
+    for y in range(h):
+        for x in range(w):
+            code = 0
+            for dy in range(-r, r + 1):
+                for dx in range(-r, r + 1):
+                    if dy or dx:
+                        code = (code << 1) | int(pad[y + r + dy, x + r + dx] < pad[y + r, x + r])
+            out[y, x] = code
+    return out
+
+
+def test_census_codes_follow_their_definition():
+    from monobino.stereo.sgm.costs import _census
+
+    rng = np.random.default_rng(3)
+    img = rng.integers(0, 4, (9, 13)).astype(np.float32) / 3  # many ties: "darker" is strict
+    for r in (1, 2, 3):
+        np.testing.assert_array_equal(_census(img, r), _reference_census(img, r))
+
+
 def _reference_sgm(left, right, nd, config):
     """Guided SGM's plain path in a few lines of numpy: the whole cost volume, 8 paths, the same
     integer costs, winner-take-all with uniqueness and the left-right check."""
     import cv2
 
-    from monobino.stereo.sgm.costs import COST_SCALE, _census
+    from monobino.stereo.sgm.costs import COST_SCALE
 
     h, w = left.shape
     r = config.census_radius
     nbits = (2 * r + 1) ** 2 - 1
-    cl, cr = _census(left, r), _census(right, r)
+    cl, cr = _reference_census(left, r), _reference_census(right, r)
     raw = np.full((h, w, nd), nbits // 2, np.float64)
     for d in range(nd):
         x = np.arange(d, w)
@@ -304,13 +331,13 @@ def test_whole_range_sweeps_one_after_the_other_equal_the_two_threads(monkeypatc
 def test_band_costs_are_the_full_cost_volume_at_each_pixels_band():
     import cv2
 
-    from monobino.stereo.sgm.costs import BAND, COST_SCALE, _band_costs, _census
+    from monobino.stereo.sgm.costs import BAND, COST_SCALE, _band_costs
 
     rng = np.random.default_rng(4)
     h, w, nd = 10, 50, 40
     left = cv2.GaussianBlur(rng.random((h, w)).astype(np.float32), (0, 0), 1.0)
     right = np.roll(left, -3, axis=1)
-    cl, cr = _census(left, 3), _census(right, 3)
+    cl, cr = _reference_census(left, 3), _reference_census(right, 3)
     raw = np.full((h, w, nd), 24.0)
     for d in range(nd):
         for y in range(h):
