@@ -23,8 +23,8 @@ def test_the_confidence_ranks_pixels_better_than_measured_or_filled(tiny_capture
         base = sparsification(confidence_histogram(res.disparity, gt, res.measured.astype(np.float32)))
         # Dropping the least confident pixels removes errors: the most confident tenth is far better
         # than all of them, and the ranking beats "measured = 1, filled = 0".
-        assert curve.bad[0] < 0.5 * curve.bad[-1] + 0.5, (projector, curve.bad)
-        assert curve.ause < base.ause or base.ause < 0.5, (projector, curve.ause, base.ause)
+        assert curve.bad[0] < 0.5 * curve.bad[-1], (projector, curve.bad)
+        assert curve.ause < base.ause, (projector, curve.ause, base.ause)
 
 
 def test_trusted_depth_is_the_confident_part_of_the_dense_depth(tiny_capture):
@@ -76,12 +76,15 @@ def test_a_broken_confidence_model_is_refused(tmp_path):
         load_confidence_model(tmp_path / "junk.json")
 
 
-def test_fitting_recovers_a_useful_confidence(tmp_path, tiny_capture):
+def test_fitting_recovers_a_useful_confidence(tmp_path, tiny_rig, tiny_capture):
+    from monobino.simulate import SceneConfig, SimConfig, simulate_capture
     from monobino.stereo.confidence import FAMILIES
     from monobino.training.confidence import fit_confidence
 
+    # Fitted on two other rooms, scored on tiny_capture (seed 3): out of sample.
+    rooms = [simulate_capture(tiny_rig, seed, SimConfig(scene=SceneConfig(textured_fraction=0.5))) for seed in (11, 12)]
     out = tmp_path / "fit.json"
-    summary = fit_confidence([tiny_capture], out, methods=("sgbm+fill",), progress=False)
+    summary = fit_confidence(rooms, out, methods=("sgbm+fill",), progress=False)
     assert summary["sgbm/matched"]["samples"] > 100
     model = load_confidence_model(out)
     assert set(model.weights) == set(FAMILIES) and model.family("sgbm") == "sgbm"
