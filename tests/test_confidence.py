@@ -94,7 +94,8 @@ def test_fitting_recovers_a_useful_confidence(tmp_path, tiny_rig, tiny_capture):
     stream = DepthStream(tiny_capture.rig, tiny_capture.reference, "sgbm+fill", confidence_model=model)
     res = stream.process(tiny_capture.rgb, tiny_capture.ir)
     curve = sparsification(confidence_histogram(res.disparity, tiny_capture.gt.disparity, res.confidence))
-    assert curve.bad[0] < 0.5 * curve.bad[-1]
+    base = sparsification(confidence_histogram(res.disparity, tiny_capture.gt.disparity, res.measured.astype(np.float32)))
+    assert curve.bad[0] < 0.5 * curve.bad[-1] and curve.ause < base.ause, (curve.bad, curve.ause, base.ause)
 
 
 def test_evaluate_reports_the_trusted_depth_and_auses_and_demo_summarises_them(tmp_path, tiny_capture_dir):
