@@ -403,17 +403,21 @@ def test_lcn_match_finds_a_planted_shift_at_low_snr():
     assert ok[todo].mean() > 0.9 and np.abs(got[ok] - shift).max() < 0.5 and (margin[ok] > 0).all()
 
 
-def test_edge_check_drops_window_fattening_next_to_objects():
-    # A table top crowded with objects (640×480): the edge check makes structured light's pixels near
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [301, 302, 303])
+def test_edge_check_drops_window_fattening_next_to_objects(seed):
+    # Table tops crowded with objects (640×480): the edge check makes structured light's pixels near
     # the ground truth's depth edges far more often right, and with the contrast-normalised matching
-    # it answers more than the binary matcher alone, not more often wrong.
+    # it answers more than the binary matcher alone, not more often wrong. The edge settings were
+    # chosen on seed 300 (near-edge errors 0.47×, all errors 0.29× the unchecked matcher's); these
+    # bounds leave that margin and hold on the other table tops.
     from dataclasses import replace
 
     from monobino.simulate import SceneConfig, random_scene
 
     rig = preset("half")
     reference = render_reference(rig)
-    cap = simulate_capture(rig, 300, scene=random_scene(300, SceneConfig(layout="tabletop")), reference=reference)
+    cap = simulate_capture(rig, seed, scene=random_scene(seed, SceneConfig(layout="tabletop")), reference=reference)
     gt = depth_to_msl_disparity(cap.gt.depth_ir_m, rig.msl_baseline_m, rig.ir.fx, rig.reference_distance_m)
     f = np.nan_to_num(gt, nan=-1e4)
     edge = np.zeros(gt.shape, np.uint8)
@@ -427,7 +431,7 @@ def test_edge_check_drops_window_fattening_next_to_objects():
         bad = ~(np.abs(res.disparity - gt) <= 1.0)
         stats.append((res.density, bad[res.valid & near].mean(), bad[res.valid].mean()))
     (d_bin, _, all_bin), (_, near_unchecked, all_unchecked), (d, near, all_) = stats
-    assert near < 0.6 * near_unchecked and all_ < 0.4 * all_unchecked, stats
+    assert near < 0.7 * near_unchecked and all_ < 0.55 * all_unchecked, stats
     assert d > d_bin + 0.03 and all_ < all_bin, stats
 
 
