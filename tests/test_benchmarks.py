@@ -1,5 +1,5 @@
-"""Every benchmark runs, on a tiny input, to its last line (the figures themselves are not checked:
-timings depend on the machine, and the suite must not)."""
+"""Every benchmark runs, on a tiny input, to its last line with a number where a figure belongs (the
+figures themselves are not checked: timings depend on the machine, and the suite must not)."""
 
 import re
 import subprocess
@@ -15,9 +15,9 @@ SMOKE = {
     "device_layouts.py": (["--layouts", "half"], r"\| half preset \(rectified\) .*\| off \|"),
     "network_speed.py": (["--repeats", "1", "--threads", "1"], r"network_s=[\d.]+ pipeline_s=[\d.]+ guided_sgm_s=[\d.]+"),
     "network_iterations.py": (["--iters", "2", "--procedural", "1", "--rooms", "1"], r"best_iters=2"),
-    "pipeline_speed.py": (["--frames", "2", "--presets", "half", "--methods", "sgbm+fill"],
-                          r"CPU: .+\n(.|\n)*default_fps_full=nan default_fps_half=nan with_files_fps_full=nan "
-                          r"with_files_fps_half=nan default_vs_sgbm_full=nan default_vs_sgbm_half=nan"),
+    "pipeline_speed.py": (["--frames", "2", "--presets", "half", "--methods", "msl+guided-sgm+fill", "sgbm+fill"],
+                          r"CPU: .+\n(.|\n)*default_fps_full=nan default_fps_half=\d[\d.]* with_files_fps_full=nan "
+                          r"with_files_fps_half=\d[\d.]* default_vs_sgbm_full=nan default_vs_sgbm_half=\d[\d.]*"),
     "table1.py": (["--methods", "raft-om-g-cs", "--pairs", "1"], r"raft-om-g-cs +EPE x[\d.]+"),
     "trusted_depth.py": (["{captures}", "--methods", "sgbm+fill"], r"range_failures=0"),
 }

@@ -50,6 +50,10 @@ def test_run_writes_aligned_outputs(tmp_path, tiny_capture_dir, tiny_capture, me
     ok = np.isfinite(disp) & np.isfinite(depth)
     rig = tiny_capture.rig
     np.testing.assert_allclose(depth[ok], rig.stereo_baseline_m * rig.rgb.fx / disp[ok], rtol=0.01, atol=0.002)
+    # Metric depth against the simulator's: what depth.png keeps is within 5% of the true depth.
+    gt = tiny_capture.gt.depth_m
+    kept = np.isfinite(depth) & np.isfinite(gt)
+    assert kept.mean() > 0.5 and np.mean(np.abs(depth[kept] - gt[kept]) <= 0.05 * gt[kept]) > 0.95
     pts, cols = read_ply(out / "cloud.ply")
     assert len(pts) == np.isfinite(depth).sum() and cols is not None
     for name in ("msl_depth.png", "disparity_preview.png", "depth_preview.png", "error.png"):
