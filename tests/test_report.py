@@ -6,7 +6,6 @@ import shutil
 import socket
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -115,12 +114,13 @@ def test_view_serves_a_page_the_browser_loads_then_stops(tmp_path, tiny_capture_
     proc = subprocess.Popen([sys.executable, "-m", "monobino.cli", "view", str(out), "--port", str(port),
                              "--seconds", "60"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        for _ in range(300):  # a loaded 2-core machine may take many seconds to start viser
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", port)) == 0:
-                    break
-            assert proc.poll() is None, proc.stderr.read()
-            time.sleep(0.2)
+        # The "viewing ..." line is printed once the server is listening: wait for it on the pipe.
+        first = ""
+        for line in iter(proc.stdout.readline, ""):  # viser's banner comes first; "" = the process ended
+            first += line
+            if line.startswith("viewing"):
+                break
+        assert "viewing" in first, (first, proc.stderr.read())
         dom, _ = _open(f"http://127.0.0.1:{port}/", live=True)
         assert "<div id=\"root\"" in dom or "viser" in dom.lower(), dom[:500]
     finally:
@@ -128,7 +128,7 @@ def test_view_serves_a_page_the_browser_loads_then_stops(tmp_path, tiny_capture_
         proc.wait(timeout=30)
     # The page's own code ran and connected: the server sent it the cloud, every point of cloud.ply.
     n = len(read_ply(out / "cloud.ply")[0])
-    printed = proc.stdout.read()
+    printed = first + proc.stdout.read()
     assert n > 0 and f"viewing {out} ({n} points)" in printed, printed
     assert f"a browser connected: sent it {n} points" in printed, printed
 
