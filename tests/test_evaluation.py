@@ -108,3 +108,19 @@ def test_a_dataset_sample_is_keyed_by_its_files_and_a_broken_one_skipped(tmp_pat
     with pytest.raises(MonobinoError, match="no sample could be evaluated"):
         evaluate_dataset(open_dataset(f"middlebury2014:{root}"), out, config, progress=False)
     assert len(_results(out)["failed"]) == 2
+
+
+def test_a_checkpoint_is_named_by_its_path_never_as_a_built_in_method(tmp_path, tiny_capture_dir):
+    from monobino.stereo.confidence import load_confidence_model
+    from monobino.stereo.networks import RAFT_PRESETS, build_model, save_model
+
+    ckpt = tmp_path / "sgbm.pt"  # a network of the user's, named like a built-in method
+    save_model(ckpt, build_model(RAFT_PRESETS["tiny"]), {"guided": False})
+    model = load_confidence_model()
+    assert model.family(str(ckpt)) == "network" and model.family("sgbm+fill") == "sgbm"
+    assert model.family("raft-om-g-cs") == "raft-om-g-cs"
+    out = tmp_path / "ev"
+    assert main(["evaluate", str(tiny_capture_dir.parent), "--out", str(out), "--methods", "sgbm", str(ckpt)]) == 0
+    rows = json.loads((out / "results.json").read_text())["metrics"]["all"]
+    assert set(rows) == {"sgbm", str(ckpt)} and rows["sgbm"] != rows[str(ckpt)]
+    assert sorted(p.name for p in (out / "error_maps").iterdir() if "sgbm.pt" in p.name)  # a flat file name

@@ -125,3 +125,17 @@ def test_the_structured_lights_weak_matches_guide_the_fusion_only_with_the_proje
     guided, plain = (np.concatenate(bad[k]).mean() for k in ("guided", "plain"))
     assert guided < 1.1 * plain, (guided, plain)
     assert msl_hints(cap.ir_off, cap, rect)[2].guide_depth_m is None  # no dots seen: no guide
+
+
+def test_a_rewritten_checkpoint_is_read_again(tmp_path, tiny_capture):
+    import torch
+
+    from monobino.stereo.networks import RAFT_PRESETS, build_model, save_model
+
+    ckpt = tmp_path / "mine.pt"
+    answers = []
+    for seed in (0, 1):  # a training run writes new weights under the same name
+        torch.manual_seed(seed)
+        save_model(ckpt, build_model(RAFT_PRESETS["tiny"]), {"guided": False})
+        answers.append(run_pipeline(tiny_capture, str(ckpt)).disparity)
+    assert not np.array_equal(*answers)

@@ -61,13 +61,24 @@ def check_method(method: str, option: str = "--method") -> None:
     raise MonobinoError(f"{option}: unknown '{method}' (choose from {', '.join(METHODS)}, or a .pt checkpoint)")
 
 
-@lru_cache(maxsize=8)
 def _network(method: str, device: str):
+    """(model, trained with hints, device) of a bundled network or a checkpoint file: loaded once per
+    version of the file (a checkpoint rewritten by a training run is read again)."""
+    path = MODELS_DIR / f"{method}.pt" if method in NETWORK_METHODS else Path(method)
+    try:
+        st = path.stat()
+    except OSError as e:
+        raise MonobinoError(f"{path}: cannot be read ({e.strerror})") from None
+    return _load_network(path, device, (st.st_size, st.st_mtime_ns, st.st_ino))
+
+
+@lru_cache(maxsize=8)
+def _load_network(path: Path, device: str, version: tuple[int, int, int]):
     import torch
 
     from monobino.stereo.networks.checkpoint import model_from_checkpoint, read_checkpoint
 
-    ckpt = read_checkpoint(MODELS_DIR / f"{method}.pt" if method in NETWORK_METHODS else Path(method))
+    ckpt = read_checkpoint(path)
     dev = ("cuda" if torch.cuda.is_available() else "cpu") if device == "auto" else device
     return model_from_checkpoint(ckpt).to(dev), bool(ckpt.get("guided", True)), dev
 

@@ -15,8 +15,8 @@ from monobino.datasets.captures import capture_files
 from monobino.errors import MonobinoError
 from monobino.evaluation.driver import EvaluationConfig, EvaluationSamples, evaluate_samples, missing_mode
 from monobino.evaluation.metrics import MetricSums
-from monobino.evaluation.tables import (CONDITIONS, depth_binned_sums, input_fingerprint, method_label, subset_sums,
-                                        trust_sums)
+from monobino.evaluation.tables import (CONDITIONS, depth_binned_sums, file_label, input_fingerprint, method_label,
+                                        subset_sums, trust_sums)
 from monobino.io.capture import Capture, find_captures, read_capture
 from monobino.io.images import write_image
 from monobino.io.preview import error_map
@@ -31,7 +31,7 @@ TABLE1_RIGHTS = (("passive", "off"), ("speckled", "on"))
 
 
 def _map_name(capture: str, method: str, condition: str) -> str:
-    return f"{capture}_{method}_projector-{condition}.png"
+    return f"{capture}_{file_label(method)}_projector-{condition}.png"
 
 
 def evaluate_capture(capture: Capture, config: EvaluationConfig, maps_dir: Path | None = None,

@@ -9,7 +9,7 @@ import numpy as np
 
 from monobino.datasets.base import StereoDataset, StereoSample
 from monobino.evaluation.driver import EvaluationConfig, EvaluationSamples, evaluate_samples, missing_mode
-from monobino.evaluation.tables import input_fingerprint, method_label, subset_sums, trust_sums
+from monobino.evaluation.tables import file_label, input_fingerprint, method_label, subset_sums, trust_sums
 from monobino.io.images import rgb_to_grey, write_image
 from monobino.io.preview import error_map
 from monobino.pipeline import match_measured, rectified_confidence
@@ -20,7 +20,7 @@ CONDITION_NAMES = {"on": "modified", "off": "passive"}
 
 
 def _map_name(sample: str, method: str, condition: str) -> str:
-    return f"{sample}_{method}_{CONDITION_NAMES[condition]}.png"
+    return f"{sample}_{file_label(method)}_{CONDITION_NAMES[condition]}.png"
 
 
 def _depths(disparity: np.ndarray, gt: np.ndarray, calibration) -> tuple[np.ndarray | None, np.ndarray | None]:

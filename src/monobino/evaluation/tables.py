@@ -97,8 +97,13 @@ def cached_sums(path: Path, key: dict, compute: Callable[[], dict | None]) -> di
 
 
 def method_label(method: str) -> str:
-    """Row name: a checkpoint's file name without ``.pt``."""
-    return Path(method).stem if method.endswith(".pt") else method
+    """Row name: a method's name, a checkpoint's path as given (``runs/a/sgbm.pt`` is never ``sgbm``)."""
+    return method
+
+
+def file_label(label: str) -> str:
+    """``label`` (:func:`method_label`) as part of a file name: a checkpoint path's separators as ``_``."""
+    return label.replace("/", "_").replace("\\", "_")
 
 
 def method_key(method: str) -> str:

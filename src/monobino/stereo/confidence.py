@@ -46,10 +46,12 @@ bundled network's own weights under its name."""
 
 
 def family_name(method: str) -> str:
-    """The weights a method's answers fit and use: ``sgbm+fill`` → ``sgbm``; a network → its name (a
-    checkpoint's file name)."""
-    base = method.removesuffix("+fill")
-    return base if base in FAMILIES else Path(base).stem
+    """The weights a method's answers fit and use: ``sgbm+fill`` → ``sgbm``; a bundled network → its
+    name; a checkpoint of yours → its file name with ``.pt`` (``runs/a/sgbm.pt`` → ``sgbm.pt``), never
+    a built-in method's name."""
+    if method.endswith(".pt"):
+        return Path(method).name
+    return method.removesuffix("+fill")
 
 
 @nb.njit(parallel=True, cache=True)
