@@ -240,22 +240,12 @@ class ConfidenceModel:
 
     def predict(self, method: str, disparity: np.ndarray, measured: np.ndarray, msl_disparity: np.ndarray | None,
                 msl_margin: np.ndarray | None, grey: np.ndarray, cost_margin: np.ndarray | None = None) -> np.ndarray:
-        """:meth:`probability` of :func:`confidence_features` (same arguments), pixel by pixel without
-        the feature planes."""
+        """(H, W) float32 in [0, 1]: each pixel's chance of lying within 2 px of the truth, 0 without an
+        answer: the logistic model of :func:`confidence_features` (same arguments), computed pixel by
+        pixel without the feature planes."""
         w = np.ascontiguousarray(self.weights[self.family(method)], np.float32)
         out = np.empty(disparity.shape, np.float32)
         _logistic(*_inputs(disparity, measured, msl_disparity, msl_margin, grey, cost_margin), w, out)
-        return out
-
-    def probability(self, method: str, features: np.ndarray, source: np.ndarray) -> np.ndarray:
-        """(H, W) float32 in [0, 1]: the chance each pixel is within 2 px of the truth; 0 without an
-        answer. ``method``: what made the disparity (:meth:`family` picks its weights)."""
-        w = np.asarray(self.weights[self.family(method)], np.float32)
-        flat = source.ravel()
-        z = w @ features.reshape(len(FEATURES), -1)  # (sources, H * W)
-        z = np.clip(z[np.maximum(flat, 0), np.arange(flat.size)], -30, 30)
-        out = (1.0 / (1.0 + np.exp(-z))).reshape(source.shape).astype(np.float32)
-        out[source < 0] = 0.0
         return out
 
 
