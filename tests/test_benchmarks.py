@@ -18,6 +18,8 @@ SMOKE = {
     "pipeline_speed.py": (["--frames", "2", "--presets", "half", "--methods", "msl+guided-sgm+fill", "sgbm+fill"],
                           r"CPU: .+\n(.|\n)*default_fps_full=nan default_fps_half=\d[\d.]* with_files_fps_full=nan "
                           r"with_files_fps_half=\d[\d.]* default_vs_sgbm_full=nan default_vs_sgbm_half=\d[\d.]*"),
+    "report.py": (["--work", "{tmp}/work", "--scenes", "1", "--methods", "sgbm+fill", "--rounds", "0", "--realdata",
+                   "{tmp}/none"], r"\| 1 simulated rooms, projector on: Bad2 of every answer \| \d[\d.]*% \|(.|\n)*report_rows=4"),
     "table1.py": (["--methods", "raft-om-g-cs", "--pairs", "1"], r"raft-om-g-cs +EPE x[\d.]+"),
     "trusted_depth.py": (["{captures}", "--methods", "sgbm+fill"], r"range_failures=0"),
 }
@@ -30,9 +32,9 @@ def test_every_benchmark_has_a_smoke_test():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("script", sorted(SMOKE))
-def test_a_benchmark_runs_to_its_last_line(script, tiny_capture_dir):
+def test_a_benchmark_runs_to_its_last_line(script, tiny_capture_dir, tmp_path):
     args, expected = SMOKE[script]
-    args = [a.replace("{captures}", str(tiny_capture_dir.parent)) for a in args]
+    args = [a.replace("{captures}", str(tiny_capture_dir.parent)).replace("{tmp}", str(tmp_path)) for a in args]
     proc = subprocess.run([sys.executable, str(BENCHMARKS / script), *args], capture_output=True, text=True,
                           timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
