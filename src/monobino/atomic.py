@@ -268,8 +268,8 @@ def remove_output(folder: Path) -> list[str]:
     matches, then the folders that this leaves empty, the manifest last. Everything else is kept.
 
     Returns:
-        the entries kept (empty when the folder is gone); ``["MARKER (no valid manifest)"]`` where
-        nothing is provably monobino's.
+        the entries kept, each as ``"name (why)"`` (empty when the folder is gone); one entry naming
+        :data:`MARKER` where the folder has no valid manifest (nothing in it is provably monobino's).
     """
     folder = Path(folder)
     m = read_manifest(folder)
