@@ -6,20 +6,8 @@ from pathlib import Path
 
 from monobino.datasets.base import SampleFiles, StereoCalibration, StereoDataset, StereoSample
 from monobino.errors import MonobinoError
-from monobino.io.capture import find_captures, read_capture
+from monobino.io.capture import capture_files, find_captures, read_capture
 from monobino.rig import rectification
-
-
-CAPTURE_FILES = ("rig.yaml", "rgb.png", "ir.png", "ir_off.png", "reference.png")
-"""The files of a capture folder outside ``gt/`` that :func:`~monobino.io.capture.read_capture` reads."""
-
-
-def capture_files(folder: Path) -> list[Path]:
-    """The files reading the capture ``folder`` may read: :data:`CAPTURE_FILES` (present or not) and
-    every file in ``gt/``."""
-    folder = Path(folder)
-    gt = folder / "gt"
-    return [folder / n for n in CAPTURE_FILES] + (sorted(p for p in gt.iterdir() if p.is_file()) if gt.is_dir() else [])
 
 
 class CaptureDataset(StereoDataset):

@@ -11,13 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
-from monobino.datasets.captures import capture_files
 from monobino.errors import MonobinoError
 from monobino.evaluation.driver import EvaluationConfig, EvaluationSamples, evaluate_samples, missing_mode
 from monobino.evaluation.metrics import MetricSums
 from monobino.evaluation.tables import (CONDITIONS, depth_binned_sums, file_label, input_fingerprint, method_label,
                                         subset_sums, trust_sums)
-from monobino.io.capture import Capture, find_captures, read_capture
+from monobino.io.capture import Capture, capture_files, find_captures, read_capture
 from monobino.io.images import write_image
 from monobino.io.preview import error_map
 from monobino.pipeline import DepthResult, is_network, run_pipeline
@@ -91,7 +90,7 @@ def evaluate_folder(root: Path, out_dir: Path, config: EvaluationConfig = Evalua
 
     Resumable: each capture's sums are stored in ``out_dir/per_capture/NAME.json`` as soon as it is
     done, and a later run reuses them while the settings, the methods (and their model files) and
-    the capture's files (:func:`~monobino.datasets.captures.capture_files`, by size and mtime) are
+    the capture's files (:func:`~monobino.io.capture.capture_files`, by size and mtime) are
     the same. A capture that cannot be read or scored is reported on stderr, listed under
     ``"failed"`` in ``results.json`` and skipped.
 

@@ -81,6 +81,19 @@ needs none): a ground-truth file that cannot be read is a warning and left out, 
 readable, or the capture is refused."""
 
 
+IMAGES = {"rgb.png": False, "ir.png": True, "reference.png": True, "ir_off.png": True}
+"""The images of a capture folder, each with whether it is read as grey (``ir_off.png`` optional)."""
+
+
+def capture_files(folder: str | Path) -> list[Path]:
+    """Every file :func:`read_capture` may read in ``folder`` (some perhaps absent): ``rig.yaml``, the
+    :data:`IMAGES` and each file in ``gt/``; what a result computed from the capture depends on."""
+    folder = Path(folder)
+    gt = folder / "gt"
+    return ([folder / "rig.yaml"] + [folder / n for n in IMAGES]
+            + (sorted(p for p in gt.iterdir() if p.is_file()) if gt.is_dir() else []))
+
+
 def read_capture(folder: str | Path, gt: str = "optional") -> Capture:
     """Read a capture folder.
 
@@ -105,15 +118,14 @@ def read_capture(folder: str | Path, gt: str = "optional") -> Capture:
     rig = load_rig(folder / "rig.yaml")
     # Every image's size is read from its header and checked before any is decoded: rgb.png against
     # the RGB camera, the IR images against the IR camera (each may have its own size).
-    named = {"rgb.png": False, "ir.png": True, "reference.png": True, "ir_off.png": True}
-    present = {name: folder / name for name in named if name != "ir_off.png" or (folder / name).exists()}
+    present = {name: folder / name for name in IMAGES if name != "ir_off.png" or (folder / name).exists()}
     for name, path in present.items():
         got, want = image_size(path), (rig.rgb.size if name == "rgb.png" else rig.ir.size)
         if got != want:
             camera = "RGB" if name == "rgb.png" else "IR"
             raise MonobinoError(f"{path}: size {got[0]}x{got[1]} differs from the {camera} camera's image_size "
                                 f"{want[0]}x{want[1]} in rig.yaml")
-    images = {name: read_image(path, grey=named[name]) for name, path in present.items()}
+    images = {name: read_image(path, grey=IMAGES[name]) for name, path in present.items()}
     rgb = images["rgb.png"]
     if rgb.ndim == 2:
         rgb = np.repeat(rgb[..., None], 3, axis=2)
